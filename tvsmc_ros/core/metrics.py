@@ -1,0 +1,335 @@
+"""Tracking and control-effort metrics of one experiment (paper eqs 87-88 and Table 1).
+
+Pure numpy, no ROS. Used by the offline simulator (``tvsmc sim``) and by the bag analysis.
+
+Conventions
+-----------
+* ``t`` (N,) [s] are the controller's sample instants, strictly increasing.
+* ``e1`` (N, n) [rad] is the tracking error ``q - q_d`` at those instants. Between samples it is
+  taken as the linear interpolant.
+* ``tau`` (N, n) [N m] is the commanded torque, held constant over ``[t_k, t_{k+1})``
+  (zero-order hold, as the plant applies it). The value at the last sample holds after the
+  recording ends and therefore enters no integral.
+* The **window** ``(t_start, t_end)`` [s] defaults to ``(t[0], t[-1])``. The paper integrates
+  "from 0 to tf" but does not say whether Table 1 uses the manoeuvre time ``tf`` or the whole
+  run, so every result carries the window it used.
+
+Integration rules
+-----------------
+* ``IAE = ∫ |e1| dt`` [rad s] over the window: the exact integral of the absolute value of the
+  linear interpolant of ``e1`` (trapezoid rule on every segment, with a segment that crosses
+  zero split at the crossing, so a piecewise-linear error gives the exact value). Window edges
+  that fall between samples are interpolated.
+* ``ISV = ∫ τ² dt`` [N² m² s] over the window: exact for the zero-order hold,
+  ``Σ τ_k² |[t_k, t_{k+1}) ∩ window|``.
+
+ISV units: for any controller that holds the paper's arm against gravity, ``∫ τ² dt`` in SI
+units is of order 10³ N² m² s, so the 0.1-0.5 values printed in the paper's Table 1 cannot be
+``∫ τ² dt`` in SI units (see /work/shared/paper/NOTES.md). This module reports ``∫ τ² dt`` as
+eq 88 defines it, in SI units, and does not rescale it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Metrics", "MetricsError", "compute_metrics"]
+
+SATURATION_TOLERANCE = 1e-9
+"""|tau| >= tau_max * (1 - SATURATION_TOLERANCE) counts as saturated when flags are absent."""
+
+Floats = tuple[float, ...]
+
+
+class MetricsError(ValueError):
+    """The inputs of :func:`compute_metrics` are not a valid experiment record."""
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Metrics of one experiment, one entry per joint in every tuple.
+
+    Attributes
+    ----------
+    iae : tuple of float
+        ``∫ |e1| dt`` over the window [rad s].
+    isv : tuple of float
+        ``∫ τ² dt`` over the window, zero-order hold [N² m² s].
+    settle_time : dict of float to tuple of float
+        Threshold [rad] -> time [s], measured from ``t0``, of the first sample of the final run of
+        window samples with ``|e1| < threshold`` (NaN when the last window sample is not below).
+    e1_at_tf : tuple of float
+        ``|e1|`` [rad] at the sample nearest ``t0 + tf`` (NaN when outside the data).
+    max_e1_after_tf : tuple of float
+        Largest ``|e1|`` [rad] over window samples with ``t >= t0 + tf`` (NaN when none).
+    peak_tau : tuple of float
+        Largest ``|τ|`` [N m] over window samples.
+    saturated_fraction : tuple of float
+        Fraction of window samples whose command was saturated [-].
+    chattering_index : tuple of float
+        Total variation of τ per second, ``Σ |τ_{k+1} - τ_k| / (t_end - t_start)`` over consecutive
+        window samples [N m / s].
+    window : tuple of float
+        ``(t_start, t_end)`` [s] actually used.
+    t0 : float
+        Manoeuvre start [s].
+    tf : float
+        Manoeuvre (convergence) time [s] after ``t0``.
+    tau_max : float
+        Actuator limit [N m].
+    n_samples : int
+        Number of samples inside the window.
+    """
+
+    iae: Floats
+    isv: Floats
+    settle_time: dict[float, Floats]
+    e1_at_tf: Floats
+    max_e1_after_tf: Floats
+    peak_tau: Floats
+    saturated_fraction: Floats
+    chattering_index: Floats
+    window: tuple[float, float]
+    t0: float
+    tf: float
+    tau_max: float
+    n_samples: int
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return len(self.iae)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dictionary (NaN and inf become None, thresholds become ``"%g"`` keys)."""
+        return {
+            "iae": _clean(self.iae),
+            "isv": _clean(self.isv),
+            "settle_time": {f"{k:g}": _clean(v) for k, v in self.settle_time.items()},
+            "e1_at_tf": _clean(self.e1_at_tf),
+            "max_e1_after_tf": _clean(self.max_e1_after_tf),
+            "peak_tau": _clean(self.peak_tau),
+            "saturated_fraction": _clean(self.saturated_fraction),
+            "chattering_index": _clean(self.chattering_index),
+            "window": _clean(self.window),
+            "t0": _clean((self.t0,))[0],
+            "tf": _clean((self.tf,))[0],
+            "tau_max": _clean((self.tau_max,))[0],
+            "n_samples": self.n_samples,
+            "units": {
+                "iae": "rad s",
+                "isv": "N^2 m^2 s",
+                "settle_time": "s from t0",
+                "e1_at_tf": "rad",
+                "max_e1_after_tf": "rad",
+                "peak_tau": "N m",
+                "saturated_fraction": "1",
+                "chattering_index": "N m / s",
+                "window": "s",
+            },
+        }
+
+
+def _clean(values: Sequence[float]) -> list[float | None]:
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def _as_2d(name: str, value: ArrayLike, n_rows: int) -> NDArray[np.float64]:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[0] != n_rows or arr.shape[1] < 1:
+        raise MetricsError(f"{name} must have shape ({n_rows}, n) or ({n_rows},), got {arr.shape}")
+    return arr
+
+
+def _check_time(t: ArrayLike) -> NDArray[np.float64]:
+    arr = np.asarray(t, dtype=np.float64)
+    if arr.ndim != 1 or arr.size < 2:
+        raise MetricsError(f"t must be a 1-D array of at least 2 samples, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise MetricsError("t must be finite (no NaN or inf)")
+    if not np.all(np.diff(arr) > 0.0):
+        raise MetricsError("t must be strictly increasing")
+    return arr
+
+
+def _finite_param(name: str, value: float, *, positive: bool) -> float:
+    v = float(value)
+    if not math.isfinite(v) or (positive and v <= 0.0):
+        rule = "finite and > 0" if positive else "finite"
+        raise MetricsError(f"{name}={value!r} must be {rule}")
+    return v
+
+
+def _resolve_window(
+    t: NDArray[np.float64], window: tuple[float, float] | None
+) -> tuple[float, float]:
+    if window is None:
+        return float(t[0]), float(t[-1])
+    if len(window) != 2:
+        raise MetricsError(f"window must be (t_start, t_end), got {window!r}")
+    a, b = float(window[0]), float(window[1])
+    if not (math.isfinite(a) and math.isfinite(b)) or not a < b:
+        raise MetricsError(f"window {window!r} must be finite with t_start < t_end")
+    if a < t[0] or b > t[-1]:
+        raise MetricsError(f"window ({a:g}, {b:g}) s lies outside the data ({t[0]:g}, {t[-1]:g}) s")
+    return a, b
+
+
+def _interp_rows(t: NDArray[np.float64], y: NDArray[np.float64], x: float) -> NDArray[np.float64]:
+    """Linear interpolation of every column of ``y`` at time ``x`` (t[0] <= x <= t[-1])."""
+    k = int(np.clip(np.searchsorted(t, x, side="right") - 1, 0, t.size - 2))
+    w = (x - t[k]) / (t[k + 1] - t[k])
+    return y[k] + w * (y[k + 1] - y[k])
+
+
+def _abs_linear_integral(
+    t: NDArray[np.float64], y: NDArray[np.float64], a: float, b: float
+) -> NDArray[np.float64]:
+    """Exact ∫_a^b |y| dt of the linear interpolant of the columns of ``y``."""
+    inside = (t > a) & (t < b)
+    tt = np.concatenate(([a], t[inside], [b]))
+    yy = np.vstack((_interp_rows(t, y, a), y[inside], _interp_rows(t, y, b)))
+    dt = np.diff(tt)[:, None]
+    y0, y1 = np.abs(yy[:-1]), np.abs(yy[1:])
+    same_sign = np.sign(yy[:-1]) * np.sign(yy[1:]) >= 0.0
+    total = y0 + y1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        crossing = np.where(total > 0.0, (y0 * y0 + y1 * y1) / total, 0.0)
+    seg = np.where(same_sign, 0.5 * total, 0.5 * crossing) * dt
+    return seg.sum(axis=0)
+
+
+def _zoh_square_integral(
+    t: NDArray[np.float64], tau: NDArray[np.float64], a: float, b: float
+) -> NDArray[np.float64]:
+    """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold)."""
+    lo = np.maximum(t[:-1], a)
+    hi = np.minimum(t[1:], b)
+    overlap = np.clip(hi - lo, 0.0, None)[:, None]
+    return (tau[:-1] ** 2 * overlap).sum(axis=0)
+
+
+def _settle_times(
+    t_w: NDArray[np.float64], abs_e: NDArray[np.float64], threshold: float, t0: float
+) -> Floats:
+    out: list[float] = []
+    for j in range(abs_e.shape[1]):
+        above = np.flatnonzero(~(abs_e[:, j] < threshold))
+        if above.size == 0:
+            out.append(float(t_w[0] - t0))
+        elif above[-1] == abs_e.shape[0] - 1:
+            out.append(math.nan)
+        else:
+            out.append(float(t_w[above[-1] + 1] - t0))
+    return tuple(out)
+
+
+def compute_metrics(
+    t: ArrayLike,
+    e1: ArrayLike,
+    tau: ArrayLike,
+    *,
+    tf: float,
+    tau_max: float,
+    t0: float = 0.0,
+    window: tuple[float, float] | None = None,
+    saturated: ArrayLike | None = None,
+    thresholds: Sequence[float] = (1e-2, 1e-3),
+) -> Metrics:
+    """Compute the metrics of one experiment.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample instants [s], finite and strictly increasing, N >= 2.
+    e1 : array_like, shape (N, n) or (N,)
+        Position tracking error ``q - q_d`` [rad] at the samples (linear between samples).
+    tau : array_like, shape (N, n) or (N,)
+        Commanded torque [N m]; sample k is held over ``[t_k, t_{k+1})`` (zero-order hold).
+    tf : float
+        Manoeuvre time [s] after ``t0`` (the paper's prescribed convergence time).
+    tau_max : float
+        Actuator limit [N m], > 0.
+    t0 : float, optional
+        Manoeuvre start [s]; settling times are measured from it. Default 0.
+    window : (float, float), optional
+        Integration window ``(t_start, t_end)`` [s] inside ``[t[0], t[-1]]``.
+        Default ``(t[0], t[-1])``.
+    saturated : array_like, shape (N, n) or (N,), optional
+        Per-sample saturation flags (non-zero = saturated). When absent a sample counts as
+        saturated when ``|tau| >= tau_max * (1 - 1e-9)``.
+    thresholds : sequence of float, optional
+        Error thresholds [rad] for the settling times. Default ``(1e-2, 1e-3)``.
+
+    Returns
+    -------
+    Metrics
+        Per-joint metrics (see :class:`Metrics`); window and integration rules in the module
+        docstring. ISV is ``∫ τ² dt`` in SI units [N² m² s]; the paper's 0.1-0.5 values cannot
+        be that quantity.
+
+    Raises
+    ------
+    MetricsError
+        On inconsistent shapes, non-finite or non-increasing ``t``, a window outside the data,
+        or non-finite parameters.
+    """
+    tt = _check_time(t)
+    err = _as_2d("e1", e1, tt.size)
+    trq = _as_2d("tau", tau, tt.size)
+    if trq.shape != err.shape:
+        raise MetricsError(f"tau shape {trq.shape} differs from e1 shape {err.shape}")
+    tf_v = _finite_param("tf", tf, positive=True)
+    tau_max_v = _finite_param("tau_max", tau_max, positive=True)
+    t0_v = _finite_param("t0", t0, positive=False)
+    thr = tuple(_finite_param("threshold", x, positive=True) for x in thresholds)
+    a, b = _resolve_window(tt, window)
+    if saturated is None:
+        flags = np.abs(trq) >= tau_max_v * (1.0 - SATURATION_TOLERANCE)
+    else:
+        flags = _as_2d("saturated", saturated, tt.size) != 0.0
+        if flags.shape != err.shape:
+            raise MetricsError(f"saturated shape {flags.shape} differs from e1 shape {err.shape}")
+
+    in_w = (tt >= a) & (tt <= b)
+    t_w, e_w, tau_w = tt[in_w], np.abs(err[in_w]), trq[in_w]
+    duration = b - a
+    n = err.shape[1]
+    nan_row = (math.nan,) * n
+
+    t_tf = t0_v + tf_v
+    if tt[0] <= t_tf <= tt[-1]:
+        e_at_tf = tuple(float(x) for x in np.abs(err[int(np.argmin(np.abs(tt - t_tf)))]))
+    else:
+        e_at_tf = nan_row
+    after = t_w >= t_tf
+    max_after = tuple(float(x) for x in e_w[after].max(axis=0)) if after.any() else nan_row
+    variation = np.abs(np.diff(tau_w, axis=0)).sum(axis=0) if t_w.size > 1 else np.zeros(n)
+
+    return Metrics(
+        iae=tuple(float(x) for x in _abs_linear_integral(tt, err, a, b)),
+        isv=tuple(float(x) for x in _zoh_square_integral(tt, trq, a, b)),
+        settle_time={x: _settle_times(t_w, e_w, x, t0_v) for x in thr}
+        if t_w.size
+        else {x: nan_row for x in thr},
+        e1_at_tf=e_at_tf,
+        max_e1_after_tf=max_after,
+        peak_tau=tuple(float(x) for x in np.abs(tau_w).max(axis=0)) if t_w.size else nan_row,
+        saturated_fraction=tuple(float(x) for x in flags[in_w].mean(axis=0))
+        if t_w.size
+        else nan_row,
+        chattering_index=tuple(float(x) for x in variation / duration),
+        window=(a, b),
+        t0=t0_v,
+        tf=tf_v,
+        tau_max=tau_max_v,
+        n_samples=int(t_w.size),
+    )
