@@ -98,7 +98,8 @@ def vector(
     if length is not None and len(out) != length:
         raise ConfigError(field, value, f"must have {length} entries")
     if allowed_lengths is not None and len(out) not in allowed_lengths:
-        raise ConfigError(field, value, f"must have {' or '.join(map(str, allowed_lengths))} entries")
+        counts = " or ".join(map(str, allowed_lengths))
+        raise ConfigError(field, value, f"must have {counts} entries")
     if minimum is not None:
         for i, v in enumerate(out):
             if (strict and v <= minimum) or (not strict and v < minimum):

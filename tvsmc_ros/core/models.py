@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.core.config import ConfigError, one_of, positive
+from tvsmc_ros.core.config import non_negative, one_of, positive
 from tvsmc_ros.core.jit import njit
 
 FloatArray = NDArray[np.float64]
@@ -80,9 +80,7 @@ class TwoLinkParams:
     def __post_init__(self) -> None:
         for name in ("m1", "m2", "L1", "L2", "J1", "J2"):
             positive(name, getattr(self, name))
-        g = getattr(self, "g")
-        if not isinstance(g, (int, float)) or not math.isfinite(g) or g < 0:
-            raise ConfigError("g", g, "must be a finite value >= 0")
+        non_negative("g", self.g)
         one_of("gravity_form", self.gravity_form, GRAVITY_FORMS)
 
     def perturbed(self, factor: float = 1.2) -> TwoLinkParams:

@@ -16,9 +16,28 @@ from numpy.typing import NDArray
 from tvsmc_ros.core.config import ConfigError, finite, vector
 from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.integrators import rk4_generic, rk4_two_link
+from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import RobotModel, TwoLinkArm
 
 FloatArray = NDArray[np.float64]
+
+
+@njit
+def all_finite(tau: FloatArray) -> bool:
+    """True when every entry of ``tau`` is finite."""
+    for i in range(tau.shape[0]):  # noqa: SIM110 - an explicit loop compiles in numba
+        if not math.isfinite(tau[i]):
+            return False
+    return True
+
+
+@njit
+def clip_array(tau: FloatArray, limit: float) -> FloatArray:
+    """``clip(tau, -limit, limit)`` element-wise [N m] (``limit`` may be inf)."""
+    out = np.empty(tau.shape[0])
+    for i in range(tau.shape[0]):  # noqa: SIM110 - an explicit loop compiles in numba
+        out[i] = min(max(tau[i], -limit), limit)
+    return out
 
 
 class Plant:
@@ -34,6 +53,13 @@ class Plant:
         RK4 step [ns]; must divide every interval passed to :meth:`advance`.
     effort_limit : float
         Actuator clip [N m] (inf: none).
+    q0, dq0 : sequence of float, optional
+        Initial joint positions [rad] and velocities [rad/s] (zeros by default).
+
+    Raises
+    ------
+    ConfigError
+        On an invalid argument (the message names the argument, its value and the rule).
     """
 
     def __init__(
@@ -46,10 +72,20 @@ class Plant:
         q0: Sequence[float] | None = None,
         dq0: Sequence[float] | None = None,
     ) -> None:
+        if not isinstance(model, RobotModel):
+            raise ConfigError("model", model, "must be a RobotModel (M, C q̇, G, forward_dynamics)")
+        n_j = getattr(model, "n_joints", None)
+        if isinstance(n_j, bool) or not isinstance(n_j, int) or n_j < 1:
+            raise ConfigError("model.n_joints", n_j, "must be an integer >= 1")
+        if disturbance is not None and not isinstance(disturbance, Disturbance):
+            raise ConfigError("disturbance", disturbance, "must be a Disturbance or None")
         if isinstance(step_ns, bool) or not isinstance(step_ns, int) or step_ns <= 0:
             raise ConfigError("integration_step", step_ns, "must be a positive number of ns")
-        if math.isnan(effort_limit) or effort_limit <= 0:
-            raise ConfigError("effort_limit", effort_limit, "must be > 0 (inf for none)")
+        if (
+            isinstance(effort_limit, bool) or not isinstance(effort_limit, (int, float))
+            or math.isnan(effort_limit) or effort_limit <= 0
+        ):
+            raise ConfigError("effort_limit", effort_limit, "must be a number > 0 (inf for none)")
         self.model = model
         self.disturbance = disturbance if disturbance is not None else Disturbance(enabled=False)
         if self.disturbance.enabled and model.n_joints != 2:
@@ -60,7 +96,7 @@ class Plant:
         self.q = np.zeros(n)
         self.dq = np.zeros(n)
         self.reset(q0 if q0 is not None else [0.0] * n, dq0 if dq0 is not None else [0.0] * n)
-        self._fast = isinstance(model, TwoLinkArm)
+        self._fast = type(model) is TwoLinkArm
 
     def reset(self, q0: Sequence[float], dq0: Sequence[float]) -> None:
         """Set the state [rad, rad/s]."""
@@ -70,32 +106,54 @@ class Plant:
 
     def actuator(self, tau_cmd: FloatArray) -> FloatArray:
         """Applied torque: the command clipped at ±effort_limit [N m]."""
-        return np.clip(tau_cmd, -self.effort_limit, self.effort_limit)
+        return clip_array(np.asarray(tau_cmd, dtype=np.float64), self.effort_limit)
 
     def advance(self, t_ns: int, duration_ns: int, tau_cmd: FloatArray) -> FloatArray:
         """Integrate from ``t_ns`` over ``duration_ns`` holding ``tau_cmd``; return applied τ.
 
-        Raises ValueError on a non-finite command (never integrates NaN) or an interval that
-        is not a whole number of RK4 steps.
+        Parameters
+        ----------
+        t_ns : int
+            Start of the interval [ns] (the disturbance is evaluated at absolute time).
+        duration_ns : int
+            Length of the interval [ns], a whole number of RK4 steps (0 is allowed).
+        tau_cmd : array_like, shape (n,)
+            Commanded torque [N m], held constant over the interval (zero-order hold).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The applied torque [N m]: the command clipped at ±effort_limit.
+
+        Raises
+        ------
+        ValueError
+            On a non-finite command (never integrates NaN), a wrong shape or an interval that
+            is not a whole number of RK4 steps.
         """
-        if duration_ns % self.step_ns != 0 or duration_ns < 0:
+        if (
+            isinstance(duration_ns, bool) or not isinstance(duration_ns, int)
+            or duration_ns < 0 or duration_ns % self.step_ns != 0
+        ):
             raise ValueError(
                 f"interval {duration_ns} ns is not a whole number of {self.step_ns} ns steps"
             )
-        tau = np.asarray(tau_cmd, dtype=np.float64)
-        if tau.shape != (self.model.n_joints,) or not np.all(np.isfinite(tau)):
+        tau = tau_cmd if type(tau_cmd) is np.ndarray else np.asarray(tau_cmd, dtype=np.float64)
+        if tau.shape != (self.model.n_joints,) or not all_finite(tau):
             raise ValueError(f"torque command must be {self.model.n_joints} finite values")
-        applied = self.actuator(tau)
+        applied = clip_array(tau, self.effort_limit)
         n_sub = duration_ns // self.step_ns
         if self._fast:
-            x = np.array([self.q[0], self.q[1], self.dq[0], self.dq[1]])
-            assert isinstance(self.model, TwoLinkArm)
+            x = np.empty(4)
+            x[:2] = self.q
+            x[2:] = self.dq
             x = rk4_two_link(
-                self.model.packed, self.disturbance.effective_scale, x, t_ns, self.step_ns,
-                n_sub, float(applied[0]), float(applied[1]),
+                self.model.packed, self.disturbance.effective_scale, x, t_ns, self.step_ns, n_sub,
+                float(applied[0]), float(applied[1]),
             )
-            self.q = x[:2].copy()
-            self.dq = x[2:].copy()
+            # x is a fresh array: the views below alias nothing a caller holds
+            self.q = x[:2]
+            self.dq = x[2:]
         else:
             n = self.model.n_joints
             dist = self.disturbance if self.disturbance.enabled else (lambda t: np.zeros(n))

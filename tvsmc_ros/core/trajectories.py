@@ -98,7 +98,7 @@ class SinusoidReference:
 
 @dataclass(frozen=True)
 class PointToPointReference:
-    """Quintic move from ``start`` to ``goal`` [rad] over ``duration`` s beginning at ``t_start``."""
+    """Quintic move from ``start`` to ``goal`` [rad] over ``duration`` [s] from ``t_start`` [s]."""
 
     start: tuple[float, ...] = (1.0, 1.5)
     goal: tuple[float, ...] = (0.5, 2.0)

@@ -1,5 +1,8 @@
 """Tracking controllers: the paper's RTVSMC and ATVSMC, and the baselines.
 
+Modes: ``rtvsmc``, ``atvsmc`` (the paper's laws), ``anftsmc`` (ref [24], eqs 78-82), ``aitsmc``
+(ref [50], eqs 83-86) and ``ctpd`` (computed-torque PD, the everyday baseline).
+
 ``build_controller(mode, model, config)`` makes one by its mode name (the controller node's
 ``mode`` parameter); ``CONTROLLERS`` maps mode names to (controller class, config class).
 """
@@ -10,13 +13,19 @@ from collections.abc import Mapping
 from typing import Any
 
 from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.core.controllers.aitsmc import AITSMC, AITSMCConfig
+from tvsmc_ros.core.controllers.anftsmc import ANFTSMC, ANFTSMCConfig
 from tvsmc_ros.core.controllers.base import Controller, ControllerOutput
+from tvsmc_ros.core.controllers.ctpd import CTPD, CTPDConfig
 from tvsmc_ros.core.controllers.tvsmc import ATVSMC, RTVSMC, TVSMCConfig
 from tvsmc_ros.core.models import RobotModel
 
 CONTROLLERS: dict[str, tuple[type[Controller], type[Any]]] = {
     "rtvsmc": (RTVSMC, TVSMCConfig),
     "atvsmc": (ATVSMC, TVSMCConfig),
+    "anftsmc": (ANFTSMC, ANFTSMCConfig),
+    "aitsmc": (AITSMC, AITSMCConfig),
+    "ctpd": (CTPD, CTPDConfig),
 }
 
 
@@ -39,8 +48,14 @@ def build_controller(
 
 
 __all__ = [
+    "AITSMC",
+    "ANFTSMC",
     "ATVSMC",
+    "CTPD",
+    "AITSMCConfig",
+    "ANFTSMCConfig",
     "CONTROLLERS",
+    "CTPDConfig",
     "Controller",
     "ControllerOutput",
     "RTVSMC",

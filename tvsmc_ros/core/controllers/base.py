@@ -12,13 +12,42 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import RobotModel
 
 FloatArray = NDArray[np.float64]
+
+
+def _vec(v: Any) -> FloatArray:
+    """``v`` as a float64 ndarray (no copy when it already is one)."""
+    if type(v) is np.ndarray and v.dtype == np.float64:
+        return v
+    return np.asarray(v, dtype=np.float64)
+
+
+@njit
+def all_finite1(a: FloatArray) -> bool:
+    """True when every entry of ``a`` is finite (one pass, no temporaries)."""
+    for i in range(a.shape[0]):  # noqa: SIM110 - an explicit loop compiles in numba
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@njit
+def all_finite5(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, e: FloatArray
+) -> bool:
+    """True when every entry of the five 1-D arrays is finite (the step's single input check)."""
+    return (
+        all_finite1(a) and all_finite1(b) and all_finite1(c) and all_finite1(d)
+        and all_finite1(e)
+    )
 
 
 @dataclass(frozen=True)
@@ -46,6 +75,28 @@ class ControllerOutput:
     saturated: NDArray[np.bool_]
     t_manoeuvre: float
     scalars: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def fast(
+        cls,
+        tau_cmd: FloatArray,
+        tau_unsat: FloatArray,
+        e1: FloatArray,
+        e2: FloatArray,
+        s: FloatArray,
+        z: FloatArray,
+        saturated: NDArray[np.bool_],
+        t_manoeuvre: float,
+        scalars: dict[str, float],
+    ) -> ControllerOutput:
+        """Same object as the constructor builds, without the frozen-dataclass ``__init__``
+        overhead (about 4 µs of the controller's hot path); arguments in field order."""
+        out = object.__new__(cls)
+        out.__dict__.update(
+            tau_cmd=tau_cmd, tau_unsat=tau_unsat, e1=e1, e2=e2, s=s, z=z, saturated=saturated,
+            t_manoeuvre=t_manoeuvre, scalars=scalars,
+        )
+        return out
 
 
 class Controller(ABC):
@@ -87,16 +138,35 @@ class Controller(ABC):
         dqd: FloatArray,
         ddqd: FloatArray,
     ) -> ControllerOutput:
-        """One control step at time ``t`` [s]; raises ValueError on non-finite inputs."""
+        """One control step at time ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+            Sample time [s].
+        q, dq : array_like, shape (n,)
+            Measured joint positions [rad] and velocities [rad/s].
+        qd, dqd, ddqd : array_like, shape (n,)
+            Reference position [rad], velocity [rad/s] and acceleration [rad/s^2] at ``t``.
+
+        Returns
+        -------
+        ControllerOutput
+            The command to hold until the next sample and the step's diagnostics.
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite input (checked before any state changes).
+        FloatingPointError
+            When the law produced a non-finite torque.
+        """
         n = self.n_joints
+        q, dq, qd, dqd, ddqd = _vec(q), _vec(dq), _vec(qd), _vec(dqd), _vec(ddqd)
         for name, v in (("q", q), ("dq", dq), ("qd", qd), ("dqd", dqd), ("ddqd", ddqd)):
-            if len(v) != n:
-                raise ValueError(f"{name} has {len(v)} entries, the model has {n} joints")
-        if not (
-            math.isfinite(t)
-            and np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(qd).all()
-            and np.isfinite(dqd).all() and np.isfinite(ddqd).all()
-        ):
+            if v.shape != (n,):
+                raise ValueError(f"{name} has shape {v.shape}, the model has {n} joints")
+        if not (math.isfinite(t) and all_finite5(q, dq, qd, dqd, ddqd)):
             raise ValueError("non-finite controller input (NaN or inf)")
         e1 = q - qd
         e2 = dq - dqd
@@ -104,7 +174,7 @@ class Controller(ABC):
             self.arm(t, e1, e2)
         assert self.t0 is not None
         out = self._law(t, t - self.t0, q, dq, e1, e2, ddqd)
-        if not np.isfinite(out.tau_cmd).all():
+        if not all_finite1(out.tau_cmd):
             raise FloatingPointError(f"{self.mode}: non-finite torque computed")
         return out
 

@@ -34,9 +34,9 @@ from tvsmc_ros.core.config import (
     positive,
     vector,
 )
-from tvsmc_ros.core.controllers.base import Controller, ControllerOutput
+from tvsmc_ros.core.controllers.base import Controller, ControllerOutput, _vec
 from tvsmc_ros.core.jit import njit
-from tvsmc_ros.core.models import RobotModel
+from tvsmc_ros.core.models import RobotModel, TwoLinkArm, two_link_terms
 from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS, saturate
 from tvsmc_ros.core.sliding_surface import (
     forcing_coefficient,
@@ -79,7 +79,8 @@ class TVSMCConfig:
                     0.0),
     )
     lambda_gains: tuple[float, ...] = field(
-        default=(0.01, 0.01, 0.01), metadata=_p("ATVSMC adaptation gains λ0..λ2 (eqs 61-63)", "", 0.0)
+        default=(0.01, 0.01, 0.01),
+        metadata=_p("ATVSMC adaptation gains λ0..λ2 (eqs 61-63)", "", 0.0),
     )
     d_hat_init: tuple[float, ...] = field(
         default=(0.0, 0.0, 0.0), metadata=_p("ATVSMC initial estimates d̂0..d̂2", "", 0.0)
@@ -126,6 +127,11 @@ class TVSMCConfig:
         if dmax <= 0:
             raise ConfigError("d_hat_max", dmax, "must be > 0 (inf for none)")
         set_(self, "d_hat_max", float(dmax))
+        for i, v in enumerate(self.d_hat_init):
+            if v > self.d_hat_max:
+                raise ConfigError(
+                    f"d_hat_init[{i}]", v, f"must be <= d_hat_max = {self.d_hat_max:g}"
+                )
         set_(self, "adapt_dt_max", positive("adapt_dt_max", self.adapt_dt_max))
         one_of("switching", self.switching, SWITCHING_FUNCTIONS)
         set_(self, "epsilon", positive("epsilon", self.epsilon))
@@ -140,7 +146,8 @@ class TVSMCConfig:
         known = {f.name for f in fields(cls)}
         for key in values:
             if key not in known:
-                raise ConfigError(key, values[key], f"unknown option (known: {', '.join(sorted(known))})")
+                names = ", ".join(sorted(known))
+                raise ConfigError(key, values[key], f"unknown option (known: {names})")
         return cls(**dict(values))
 
     def to_mapping(self) -> dict[str, Any]:
@@ -235,6 +242,169 @@ def tvsmc_kernel(
     return tau, cmd, s, z, gain, minv, qn, dqn2, s1
 
 
+@njit
+def adapt_estimates(
+    d_hat: FloatArray, rate: FloatArray, step: float, d_hat_max: float
+) -> FloatArray:
+    """d̂ + step·rate, capped at ``d_hat_max`` (explicit Euler step of eqs 61-63)."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = min(d_hat[i] + step * rate[i], d_hat_max)
+    return out
+
+
+@njit
+def adaptation_rate(
+    lam: FloatArray, minv: float, s1: float, qn: float, dqn2: float
+) -> FloatArray:
+    """d̂i' = λi ‖M0⁻¹‖ |s|₁ φi, φ = [1, ‖q‖, ‖q̇‖²] (eqs 61-63) [units of d̂i per s]."""
+    g = minv * s1
+    out = np.empty(3)
+    out[0] = lam[0] * g * 1.0
+    out[1] = lam[1] * g * qn
+    out[2] = lam[2] * g * dqn2
+    return out
+
+
+@njit
+def tvsmc_two_link_law(
+    prm: FloatArray,
+    q: FloatArray,
+    dq: FloatArray,
+    e1: FloatArray,
+    e2: FloatArray,
+    ddqd: FloatArray,
+    A: FloatArray,
+    K: FloatArray,
+    bounds: FloatArray,
+    t_rel: float,
+    tf: float,
+    n: float,
+    p: float,
+    delta: float,
+    eta: float,
+    sw_code: int,
+    eps: float,
+    rho: float,
+    sat_code: int,
+    tau_max: float,
+    norm_code: int,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, float, float, float, float]:
+    """:func:`tvsmc_kernel` with M0, C0 q̇ + G0 of the nominal 2-link arm computed inline.
+
+    Same operations as ``TwoLinkArm.terms`` followed by :func:`tvsmc_kernel` (so bit-identical
+    results), without the Python round trip; ``prm`` is ``TwoLinkParams.as_array()``.
+    """
+    m11, m12, m22, b1, b2 = two_link_terms(prm, q[0], q[1], dq[0], dq[1])
+    M0 = np.empty((2, 2))
+    M0[0, 0] = m11
+    M0[0, 1] = m12
+    M0[1, 0] = m12
+    M0[1, 1] = m22
+    h0 = np.empty(2)
+    h0[0] = b1
+    h0[1] = b2
+    return tvsmc_kernel(
+        M0, h0, q, dq, e1, e2, ddqd, A, K, bounds, t_rel, tf, n, p, delta, eta, sw_code, eps,
+        rho, sat_code, tau_max, norm_code,
+    )
+
+
+#: Layout of the packed configuration vector of :func:`tvsmc_two_link_step`.
+CFG_LAYOUT = ("tf", "n", "p", "delta", "eta", "epsilon", "rho", "tau_max", "d_hat_max",
+              "switching", "saturation", "inverse_norm", "adaptive")
+
+#: Status codes of :func:`tvsmc_two_link_step`.
+STEP_OK, STEP_BAD_INPUT, STEP_BAD_TORQUE = 0, 1, 2
+
+
+@njit
+def tvsmc_two_link_step(
+    prm: FloatArray,
+    q: FloatArray,
+    dq: FloatArray,
+    qd: FloatArray,
+    dqd: FloatArray,
+    ddqd: FloatArray,
+    A: FloatArray,
+    K: FloatArray,
+    bounds: FloatArray,
+    rate: FloatArray,
+    lam: FloatArray,
+    cfg: FloatArray,
+    t_rel: float,
+    adapt_step: float,
+) -> tuple[int, FloatArray, NDArray[np.bool_], FloatArray]:
+    """One armed TVSMC step of the 2-link arm in a single compiled call (the hot path).
+
+    Does what ``Controller.step`` + ``_TVSMCBase._law`` do on an armed controller, in the same
+    floating-point order: input check, e1 = q - q_d, e2 = q̇ - q̇_d, the adaptive update
+    d̂ <- min(d̂ + ``adapt_step`` · rate, d̂max) when ``adapt_step > 0`` (ATVSMC), the law
+    (:func:`tvsmc_two_link_law`), the saturation flags and the next adaptation rate.
+
+    Parameters
+    ----------
+    prm : packed nominal model (``TwoLinkParams.as_array``)
+    q, dq, qd, dqd, ddqd : (2,) state [rad, rad/s] and reference [rad, rad/s, rad/s^2]
+    A : (2,) forcing coefficients of eq 14 [rad/s]
+    K : (2,) diagonal gain [1/s]
+    bounds : (3,) d (RTVSMC) or the current d̂ (ATVSMC)
+    rate : (3,) adaptation rate computed at the previous sample [per s]
+    lam : (3,) adaptation gains λ
+    cfg : packed scalars in the order of :data:`CFG_LAYOUT` (codes as floats)
+    t_rel : time since t0 [s]
+    adapt_step : adaptation interval [s] (0: no update at this sample)
+
+    Returns
+    -------
+    status : int
+        :data:`STEP_OK`, :data:`STEP_BAD_INPUT` (nothing computed) or :data:`STEP_BAD_TORQUE`.
+    res : (6, 2) rows τ_unsat, τ_cmd [N m], e1 [rad], e2, s, z [rad/s]
+    sat : (2,) bool, |τ_unsat| >= τmax
+    aux : (7,) [Δ, d̂0, d̂1, d̂2 (the bounds used), rate0, rate1, rate2 (for the next sample)]
+    """
+    res = np.empty((6, 2))
+    sat = np.zeros(2, dtype=np.bool_)
+    aux = np.empty(7)
+    for i in range(2):
+        if not (
+            math.isfinite(q[i]) and math.isfinite(dq[i]) and math.isfinite(qd[i])
+            and math.isfinite(dqd[i]) and math.isfinite(ddqd[i])
+        ):
+            return STEP_BAD_INPUT, res, sat, aux
+    e1 = np.empty(2)
+    e2 = np.empty(2)
+    for i in range(2):
+        e1[i] = q[i] - qd[i]
+        e2[i] = dq[i] - dqd[i]
+    adaptive = cfg[12] > 0.5
+    if adaptive and adapt_step > 0.0:
+        b = adapt_estimates(bounds, rate, adapt_step, cfg[8])
+    else:
+        b = bounds
+    tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_two_link_law(
+        prm, q, dq, e1, e2, ddqd, A, K, b, t_rel, cfg[0], cfg[1], cfg[2], cfg[3], cfg[4],
+        int(cfg[9]), cfg[5], cfg[6], int(cfg[10]), cfg[7], int(cfg[11]),
+    )
+    r = adaptation_rate(lam, minv, s1, qn, dqn2) if adaptive else rate
+    aux[0] = gain
+    for i in range(3):
+        aux[1 + i] = b[i]
+        aux[4 + i] = r[i]
+    status = STEP_OK
+    for i in range(2):
+        res[0, i] = tau[i]
+        res[1, i] = cmd[i]
+        res[2, i] = e1[i]
+        res[3, i] = e2[i]
+        res[4, i] = s[i]
+        res[5, i] = z[i]
+        sat[i] = abs(tau[i]) >= cfg[7]
+        if not math.isfinite(cmd[i]):
+            status = STEP_BAD_TORQUE
+    return status, res, sat, aux
+
+
 class _TVSMCBase(Controller):
     """Shared RTVSMC/ATVSMC machinery: surface, arming (eq 14), the law kernel."""
 
@@ -254,6 +424,66 @@ class _TVSMCBase(Controller):
         self._sw = SWITCHING_CODES[cfg.switching]
         self._sat = SATURATION_CODES[cfg.saturation]
         self._norm = INVERSE_NORMS.index(cfg.inverse_norm)
+        self._lam = np.array(cfg.lambda_gains)
+        self._dbounds = np.array(cfg.d_bounds)
+        self._prm = self.model.packed if type(self.model) is TwoLinkArm else None
+        self._bounds_scalars = {"d0": cfg.d_bounds[0], "d1": cfg.d_bounds[1],
+                                "d2": cfg.d_bounds[2]}
+        self._cfgvec = np.array([
+            cfg.tf, cfg.n, cfg.p, cfg.delta, cfg.eta, cfg.epsilon, cfg.rho, cfg.tau_max,
+            cfg.d_hat_max, float(self._sw), float(self._sat), float(self._norm),
+            1.0 if self.adaptive else 0.0,
+        ])
+
+    def step(
+        self,
+        t: float,
+        q: FloatArray,
+        dq: FloatArray,
+        qd: FloatArray,
+        dqd: FloatArray,
+        ddqd: FloatArray,
+    ) -> ControllerOutput:
+        """One control step (see :meth:`Controller.step`).
+
+        With the nominal 2-link model and an armed manoeuvre this runs one compiled call
+        (:func:`tvsmc_two_link_step`); arming steps and other models take the generic path.
+        Both give bit-identical numbers (``test_tvsmc.py`` checks it).
+        """
+        if (
+            self._prm is None or self.t0 is None or self._rearm_pending
+            or type(t) is not float or not math.isfinite(t)
+        ):
+            return super().step(t, q, dq, qd, dqd, ddqd)
+        q, dq, qd, dqd, ddqd = _vec(q), _vec(dq), _vec(qd), _vec(dqd), _vec(ddqd)
+        if not (q.shape == dq.shape == qd.shape == dqd.shape == ddqd.shape == (2,)):
+            return super().step(t, q, dq, qd, dqd, ddqd)  # raises the shape error
+        adapt_step = 0.0
+        if self.adaptive and self._t_prev is not None:
+            dt = t - self._t_prev
+            if dt > 0.0:
+                adapt_step = min(dt, self.config.adapt_dt_max)
+        t_rel = t - self.t0
+        status, res, sat, aux = tvsmc_two_link_step(
+            self._prm, q, dq, qd, dqd, ddqd, self.A, self._K, self._bounds(), self._rate,
+            self._lam, self._cfgvec, t_rel, adapt_step,
+        )
+        if status == STEP_BAD_INPUT:
+            raise ValueError("non-finite controller input (NaN or inf)")
+        c = self.config
+        if self.adaptive:
+            self.d_hat = aux[1:4]
+            self._rate = aux[4:7]
+            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": float(aux[0]),
+                    "d0": float(aux[1]), "d1": float(aux[2]), "d2": float(aux[3])}
+        else:
+            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": float(aux[0]),
+                    **self._bounds_scalars}
+        self._t_prev = t
+        if status == STEP_BAD_TORQUE:
+            raise FloatingPointError(f"{self.mode}: non-finite torque computed")
+        return ControllerOutput.fast(res[1], res[0], res[2], res[3], res[4], res[5], sat, t_rel,
+                                     scal)
 
     def reconfigure(self, config: TVSMCConfig, *, rearm: bool) -> None:
         """Take new gains from the next step on; ``rearm`` re-arms the manoeuvre (new t0, A)."""
@@ -269,7 +499,8 @@ class _TVSMCBase(Controller):
         )
 
     def _bounds(self) -> FloatArray:
-        return np.array(self.config.d_bounds)
+        """The bounds the law uses: d of eq 55 (RTVSMC) or the estimates d̂ (ATVSMC)."""
+        return self._dbounds
 
     def _law(
         self,
@@ -283,14 +514,24 @@ class _TVSMCBase(Controller):
     ) -> ControllerOutput:
         c = self.config
         self._adapt(t)
-        M0, h0 = self.model.terms(q, dq)
-        tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_kernel(
-            M0, h0, q, dq, e1, e2, ddqd, self.A, self._K, self._bounds(), t_rel, c.tf, c.n,
-            c.p, c.delta, c.eta, self._sw, c.epsilon, c.rho, self._sat, c.tau_max, self._norm,
-        )
-        if self.adaptive:
-            self._rate = np.array(c.lambda_gains) * (minv * s1) * np.array([1.0, qn, dqn2])
         b = self._bounds()
+        if self._prm is not None:
+            tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_two_link_law(
+                self._prm, q, dq, e1, e2, ddqd, self.A, self._K, b, t_rel, c.tf, c.n, c.p,
+                c.delta, c.eta, self._sw, c.epsilon, c.rho, self._sat, c.tau_max, self._norm,
+            )
+        else:
+            M0, h0 = self.model.terms(q, dq)
+            tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_kernel(
+                M0, h0, q, dq, e1, e2, ddqd, self.A, self._K, b, t_rel, c.tf, c.n, c.p,
+                c.delta, c.eta, self._sw, c.epsilon, c.rho, self._sat, c.tau_max, self._norm,
+            )
+        if self.adaptive:
+            self._rate = adaptation_rate(self._lam, minv, s1, qn, dqn2)
+            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": gain, "d0": float(b[0]),
+                    "d1": float(b[1]), "d2": float(b[2])}
+        else:
+            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": gain, **self._bounds_scalars}
         return ControllerOutput(
             tau_cmd=cmd,
             tau_unsat=tau,
@@ -300,8 +541,7 @@ class _TVSMCBase(Controller):
             z=z,
             saturated=np.abs(tau) >= c.tau_max,
             t_manoeuvre=t_rel,
-            scalars={"tf": c.tf, "tau_max": c.tau_max, "delta": gain, "d0": b[0], "d1": b[1],
-                     "d2": b[2]},
+            scalars=scal,
         )
 
     def _adapt(self, t: float) -> None:
@@ -310,7 +550,7 @@ class _TVSMCBase(Controller):
             dt = t - self._t_prev
             if dt > 0.0:
                 step = min(dt, self.config.adapt_dt_max)
-                self.d_hat = np.minimum(self.d_hat + step * self._rate, self.config.d_hat_max)
+                self.d_hat = adapt_estimates(self.d_hat, self._rate, step, self.config.d_hat_max)
         self._t_prev = t
 
     def reset(self) -> None:

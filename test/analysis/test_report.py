@@ -1,0 +1,78 @@
+"""Bag metrics and the Table-1 style report (tvsmc_ros.analysis.report)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from bag_factory import experiment_messages, make_experiment, write_rosbags_bag
+from rich.console import Console
+
+from tvsmc_ros.analysis.report import analyze_bag, render_table, reports_to_json
+from tvsmc_ros.core.metrics import MetricsError, compute_metrics
+
+
+@pytest.fixture(scope="module")
+def exp():
+    return make_experiment(n=2, steps=400, t0_ns=3_000_000_000)
+
+
+@pytest.fixture(scope="module")
+def bag(exp, tmp_path_factory):
+    return write_rosbags_bag(tmp_path_factory.mktemp("r") / "b", experiment_messages(exp))
+
+
+def test_metrics_of_bag_equal_metrics_of_ground_truth(exp, bag) -> None:
+    r = analyze_bag(bag, window=(0.1, 0.3))
+    expect = compute_metrics(
+        exp.t,
+        exp.diag["e1"],
+        exp.diag["tau_cmd"],
+        tf=1.0,
+        tau_max=50.0,
+        t0=3.0,
+        window=(3.1, 3.3),
+        saturated=exp.diag["saturated"],
+    )
+    assert r.metrics == expect
+    assert r.window_manoeuvre == pytest.approx((0.1, 0.3))
+    assert r.label == "atvsmc" and r.dropped == 0
+    assert r.estimates["d1"] == pytest.approx((0.2 * 0.399,) * 2)
+
+
+def test_json_is_machine_readable(bag) -> None:
+    doc = reports_to_json([analyze_bag(bag, label="mine")])
+    back = json.loads(json.dumps(doc, allow_nan=False))
+    b = back["bags"][0]
+    assert b["label"] == "mine" and b["controller"] == "atvsmc"
+    assert b["metrics"]["window"] == pytest.approx([3.0, 3.399])
+    assert "cannot be" in back["note"]
+
+
+def test_table_has_bags_as_columns_and_states_window(bag) -> None:
+    con = Console(record=True, width=220)
+    render_table([analyze_bag(bag, label="A"), analyze_bag(bag, label="B")], con)
+    text = con.export_text()
+    header = next(line for line in text.splitlines() if "metric" in line)
+    assert header.index(" A ") < header.index(" B ")
+    assert "window t-t0 ∈ [0, 0.399] s" in text
+    assert "IAE" in text and "ISV" in text and "final d2" in text
+
+
+def test_samples_before_first_reference_are_dropped(exp, tmp_path) -> None:
+    msgs = [
+        m
+        for m in experiment_messages(exp, diagnostics=False)
+        if m[0] != "/reference" or m[2] >= exp.t_ns[10]
+    ]
+    r = analyze_bag(write_rosbags_bag(tmp_path / "late", msgs))
+    assert r.dropped == 10
+    assert r.metrics.n_samples == 390
+    assert r.metrics.tau_max == 50.0 and r.metrics.tf == 1.0  # paper defaults
+
+
+def test_window_outside_data_is_refused(bag) -> None:
+    with pytest.raises(MetricsError, match="outside"):
+        analyze_bag(bag, window=(0.0, 10.0))
+    assert np.isfinite(analyze_bag(bag, window=(0.0, 0.399)).metrics.iae[0])

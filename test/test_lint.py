@@ -1,0 +1,43 @@
+"""ruff over the package, the tests and the benchmarks, with the repo's ruff.toml."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+LINTED = ("tvsmc_ros", "test", "bench")
+
+
+def _ruff(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+    if importlib.util.find_spec("ruff") is None:
+        pytest.fail("ruff is not installed in this Python: pip install -e '.[test]'")
+    return subprocess.run(
+        [sys.executable, "-m", "ruff", *args],
+        cwd=REPO, input=stdin, capture_output=True, text=True, timeout=120, check=False,
+    )
+
+
+def test_ruff_is_clean() -> None:
+    paths = [p for p in LINTED if (REPO / p).is_dir()]
+    assert {"tvsmc_ros", "test"} <= set(paths)
+    result = _ruff("check", "--no-cache", "--output-format", "concise", *paths)
+    assert result.returncode == 0, f"ruff check failed:\n{result.stdout}{result.stderr}"
+
+
+def test_ruff_uses_the_repo_config() -> None:
+    # A file under tvsmc_ros/ with an unused import, a 101-character line and an unannotated
+    # function must be reported: proves ruff.toml is found and its rules are in force.
+    source = "import os\n\n\ndef f(x):\n    return x\n\n\n" + "y = 1  # " + "x" * 92 + "\n"
+    assert len(source.splitlines()[-1]) == 101
+    result = _ruff(
+        "check", "--no-cache", "--output-format", "concise",
+        "--stdin-filename", "tvsmc_ros/lint_probe.py", "-", stdin=source,
+    )
+    assert result.returncode == 1, result.stdout + result.stderr
+    for code in ("F401", "E501", "ANN001", "ANN201"):
+        assert code in result.stdout, f"{code} not reported:\n{result.stdout}"

@@ -1,0 +1,206 @@
+"""``tvsmc play`` republishes a bag's exact bytes, in order and on time, to a subscriber process."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from tvsmc_ros.bag.metadata import OfferedQos
+from tvsmc_ros.bag.writer import BagWriter
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+JS, FA = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
+T0 = 5 * 10**9
+PERIOD_NS = 20_000_000
+
+# Subscriber process: raw subscriptions to argv topics (name=pkg/msg/Type ...), records
+# (topic, hex bytes, monotonic ns) until `expected` messages came (or 30 s), lingers 0.3 s for
+# strays, writes JSON to argv[1].
+SUBSCRIBER = textwrap.dedent(
+    """
+    import importlib, json, sys, time
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    out, expected, specs = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+    rclpy.init()
+    node = rclpy.create_node("test_subscriber")
+    got = []
+    for spec in specs:
+        topic, type_name = spec.split("=")
+        pkg, _, name = type_name.split("/")
+        cls = getattr(importlib.import_module(pkg + ".msg"), name)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(
+            cls, topic, lambda d, t=topic: got.append((t, d.hex(), time.monotonic_ns())), qos,
+            raw=True)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    print("ready", flush=True)
+    deadline = time.monotonic() + 30
+    while len(got) < expected and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    json.dump(got, open(out, "w"))
+    rclpy.shutdown()
+    """
+)
+
+
+def make_bag(path: Path, n: int) -> list[tuple[str, bytes, int]]:
+    t = STORE.types
+    msgs = []
+    with BagWriter(path) as w:
+        w.add_topic("/joint_states", JS, [OfferedQos()])
+        w.add_topic("/cmd", FA, [OfferedQos(depth=1)])
+        for k in range(n):
+            js = t[JS](
+                header=t["std_msgs/msg/Header"](
+                    stamp=t["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""
+                ),
+                name=["j"],
+                position=np.array([float(k)]),
+                velocity=np.array([]),
+                effort=np.array([]),
+            )
+            layout = t["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+            cmd = t[FA](layout=layout, data=np.array([-float(k)]))
+            log = T0 + k * PERIOD_NS
+            for topic, data, lt in (
+                ("/joint_states", bytes(STORE.serialize_cdr(js, JS)), log),
+                ("/cmd", bytes(STORE.serialize_cdr(cmd, FA)), log + PERIOD_NS // 2),
+            ):
+                w.write(topic, data, lt)
+                msgs.append((topic, data, lt))
+    return msgs
+
+
+def start_subscriber(env, out: Path, expected: int, *specs: str) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SUBSCRIBER, str(out), str(expected), *specs],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def play(env, *args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "tvsmc_ros.tools.cli", "play", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def received(sub: subprocess.Popen[str], out: Path) -> list[tuple[str, bytes, int]]:
+    _, err = sub.communicate(timeout=60)
+    assert sub.returncode == 0, err
+    return [(t, bytes.fromhex(h), ns) for t, h, ns in json.loads(out.read_text())]
+
+
+def test_play_same_bytes_in_order_with_timing_and_clock(ros_env, tmp_path: Path) -> None:
+    n, rate = 40, 2.0
+    sent = make_bag(tmp_path / "bag", n)
+    out = tmp_path / "got.json"
+    specs = ("/joint_states=" + JS, "/cmd=" + FA, "/clock=rosgraph_msgs/msg/Clock")
+    sub = start_subscriber(ros_env, out, 2 * n + 2 * n, *specs)
+    res = play(
+        ros_env, str(tmp_path / "bag"), "--rate", str(rate), "--clock", "--wait-subscribers", "20"
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.splitlines()[-1] == f"played {2 * n} messages"
+    got = received(sub, out)
+    data = [(t, d) for t, d, _ in got if t != "/clock"]
+    assert data == [(t, d) for t, d, _ in sent]
+    # timing: receive offsets follow log-time offsets / rate
+    recv0 = got[0][2] if got[0][0] != "/clock" else next(ns for t, _, ns in got if t != "/clock")
+    errors = [
+        abs((ns - recv0) / 1e9 - (lt - sent[0][2]) / 1e9 / rate)
+        for (_, _, ns), (_, _, lt) in zip([g for g in got if g[0] != "/clock"], sent, strict=True)
+    ]
+    assert max(errors) < 0.05, max(errors)
+    clocks = [
+        STORE.deserialize_cdr(d, "rosgraph_msgs/msg/Clock").clock
+        for t, d, _ in got
+        if t == "/clock"
+    ]
+    assert [c.sec * 10**9 + c.nanosec for c in clocks] == [lt for _, _, lt in sent]
+
+
+def test_play_topic_filter_and_loop(ros_env, tmp_path: Path) -> None:
+    n = 10
+    sent = make_bag(tmp_path / "bag", n)
+    out = tmp_path / "got.json"
+    sub = start_subscriber(ros_env, out, 3 * n, "/joint_states=" + JS, "/cmd=" + FA)
+    player = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tvsmc_ros.tools.cli",
+            "play",
+            str(tmp_path / "bag"),
+            "--topics",
+            "/cmd",
+            "--loop",
+            "--rate",
+            "10",
+            "--wait-subscribers",
+            "20",
+        ],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        got = received(sub, out)
+    finally:
+        player.send_signal(signal.SIGINT)
+        pout, perr = player.communicate(timeout=30)
+    assert player.returncode == 0, perr
+    assert pout.splitlines()[-1].startswith("played ")
+    cmd_bytes = [d for t, d, _ in sent if t == "/cmd"]
+    assert {t for t, _, _ in got} == {"/cmd"}
+    assert [d for _, d, _ in got][: 3 * n] == (cmd_bytes * 3)
+
+
+@pytest.mark.parametrize("case", ["missing", "not_mcap", "killed", "unknown_topic"])
+def test_bad_bag_one_line_error(ros_env, tmp_path: Path, case: str) -> None:
+    bag = tmp_path / "bag"
+    extra: list[str] = []
+    if case == "not_mcap":
+        bag.mkdir()
+        (bag / "bag_0.mcap").write_bytes(b"\x89MCAP0\r\n" + b"garbage" * 50)
+    elif case == "killed":
+        w = BagWriter(tmp_path / "live")
+        w.add_topic("/cmd", FA)
+        w.write("/cmd", bytes(4 + 4 + 4 + 4 + 4), 1)
+        w.flush()
+        bag.mkdir()
+        (bag / "bag_0.mcap").write_bytes((tmp_path / "live" / "live_0.mcap").read_bytes())
+        w.abort()
+    elif case == "unknown_topic":
+        make_bag(bag, 2)
+        extra = ["--topics", "/nope"]
+    res = play(ros_env, str(bag), *extra)
+    assert res.returncode == 1
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert res.stderr.startswith("tvsmc play: error: ")
+    assert "Traceback" not in res.stderr

@@ -1,0 +1,292 @@
+"""The time series of one recorded experiment, aligned on the controller's sample stamps.
+
+Sample instants are the stamps of ``/tvsmc/diagnostics`` (the JointState stamp each controller
+step answered); without diagnostics, the ``/joint_states`` stamps. On those instants:
+
+* ``q``, ``qdot`` from the JointState with that exact stamp (NaN if none);
+* ``q_d``, ``qdot_d``, ``qddot_d`` from the ``/reference`` preview windows: the point of the
+  latest started window with that exact stamp, else a second-order Taylor step from the
+  latest earlier point (``q_d + q̇_d dt + q̈_d dt²/2``, ``q̇_d + q̈_d dt``, ``q̈_d``);
+* every diagnostics row by its label (scalars broadcast over joints by the controller);
+* ``e1`` from diagnostics, else ``q - q_d``;
+* ``tau`` (held over ``[t_k, t_{k+1})``) from diagnostics ``tau_cmd``, else the command with
+  that stamp, else the JointState effort of the *next* sample (the plant reports the torque it
+  applied over the interval that ends at its stamp); the last sample then repeats the previous.
+
+No ROS needed: the bag is read with :mod:`tvsmc_ros.bag.columns`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tvsmc_ros.bag.columns import (
+    JOINT_STATE,
+    MULTI_ARRAY,
+    TRAJECTORY,
+    JointStateColumns,
+    MultiArrayColumns,
+    TrajectoryColumns,
+    read_columns,
+)
+from tvsmc_ros.bag.reader import BagError, open_bag
+
+__all__ = ["ADAPTIVE_FIELDS", "KNOWN_FIELDS", "Series", "TopicNames", "load_series"]
+
+KNOWN_FIELDS = (
+    "e1 e2 s z tau_unsat tau_cmd saturated t_manoeuvre tf tau_max delta d0 d1 d2 "
+    "rejected_inputs safe_hold"
+).split()
+"""Diagnostics rows of docs/ARCHITECTURE.md; any other row is an estimate of its controller."""
+ADAPTIVE_FIELDS = ("delta", "d0", "d1", "d2")
+"""Rows reported as final adaptive estimates, with every row not in ``KNOWN_FIELDS``."""
+
+
+@dataclass(frozen=True)
+class TopicNames:
+    """Topic names (docs/ARCHITECTURE.md defaults)."""
+
+    joint_states: str = "/joint_states"
+    reference: str = "/reference"
+    commands: str = "/effort_controller/commands"
+    diagnostics: str = "/tvsmc/diagnostics"
+
+
+@dataclass(frozen=True)
+class Series:
+    """Aligned time series of one bag (arrays (N,) or (N, n), NaN where a source is missing).
+
+    Attributes
+    ----------
+    source : str
+        Bag path.
+    joints : tuple of str
+        Joint names.
+    t_ns : ndarray of int64
+        Sample stamps [ns]; ``t`` = ``t_ns / 1e9`` [s].
+    q, qdot : ndarray
+        Measured positions [rad] and velocities [rad/s].
+    q_d, qdot_d, qddot_d : ndarray
+        Reference [rad], [rad/s], [rad/s²].
+    e1 : ndarray
+        Tracking error ``q - q_d`` [rad].
+    tau : ndarray
+        Commanded torque held over ``[t_k, t_{k+1})`` [N m].
+    tau_source : str
+        Where ``tau`` came from.
+    fields : dict of str to ndarray
+        Every diagnostics row by label, (N, n).
+    controller : str or None
+        Controller mode from the diagnostics ``controller=`` label.
+    labels : dict of str to str
+        Other ``key=value`` layout labels of the diagnostics (e.g. ``gravity``).
+    """
+
+    source: str
+    joints: tuple[str, ...]
+    t_ns: NDArray[np.int64]
+    q: NDArray[np.float64]
+    qdot: NDArray[np.float64]
+    q_d: NDArray[np.float64]
+    qdot_d: NDArray[np.float64]
+    qddot_d: NDArray[np.float64]
+    e1: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    tau_source: str
+    fields: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    controller: str | None = None
+    labels: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """Sample times [s]."""
+        return self.t_ns / 1e9
+
+    @property
+    def has_diagnostics(self) -> bool:
+        """True when the bag had the diagnostics topic."""
+        return bool(self.fields)
+
+    def scalar(self, name: str) -> float | None:
+        """First value of a broadcast scalar diagnostics row (tf, tau_max, ...) or None."""
+        row = self.fields.get(name)
+        if row is None or row.size == 0 or not np.isfinite(row[0, 0]):
+            return None
+        return float(row[0, 0])
+
+    @property
+    def t0(self) -> float:
+        """Manoeuvre start [s]: ``t - t_manoeuvre`` of the first sample, else ``t[0]``."""
+        tm = self.scalar("t_manoeuvre")
+        return float(self.t[0] - tm) if tm is not None else float(self.t[0])
+
+    def estimates(self) -> dict[str, tuple[float, ...]]:
+        """Final value of every adaptive row (``delta``, ``d0``..``d2`` and unknown rows)."""
+        names = [k for k in self.fields if k in ADAPTIVE_FIELDS or k not in KNOWN_FIELDS]
+        return {k: tuple(float(x) for x in self.fields[k][-1]) for k in names}
+
+
+def _label_value(labels: Sequence[str], key: str) -> str | None:
+    for lab in labels:
+        if lab.startswith(key + "="):
+            return lab[len(key) + 1 :]
+    return None
+
+
+def _diagnostics_rows(
+    cols: MultiArrayColumns, source: str
+) -> tuple[dict[str, NDArray[np.float64]], str | None, dict[str, str]]:
+    fields_v = _label_value(cols.labels, "fields")
+    joints_v = _label_value(cols.labels, "joints")
+    if fields_v is None or joints_v is None:
+        raise BagError(f"{source}: diagnostics layout has no fields=/joints= labels")
+    names = fields_v.split(",")
+    n = len(joints_v.split(","))
+    if cols.data.shape[1] != len(names) * n:
+        raise BagError(
+            f"{source}: diagnostics carry {cols.data.shape[1]} values for "
+            f"{len(names)} fields x {n} joints"
+        )
+    block = cols.data.reshape(-1, len(names), n)
+    rows = {name: block[:, i, :] for i, name in enumerate(names)}
+    extra = {
+        lab.split("=", 1)[0]: lab.split("=", 1)[1]
+        for lab in cols.labels
+        if "=" in lab and lab.split("=", 1)[0] not in ("fields", "joints", "controller")
+    }
+    return rows, _label_value(cols.labels, "controller"), extra
+
+
+def _exact(stamps: NDArray[np.int64], at: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Index in ``stamps`` (sorted) of each ``at`` value, -1 where absent."""
+    if stamps.size == 0:
+        return np.full(at.size, -1, dtype=np.int64)
+    idx = np.clip(np.searchsorted(stamps, at), 0, stamps.size - 1)
+    return np.where(stamps[idx] == at, idx, -1)
+
+
+def _pick(values: NDArray[np.float64], idx: NDArray[np.int64], n: int) -> NDArray[np.float64]:
+    out = np.full((idx.size, n), np.nan)
+    ok = idx >= 0
+    if values.size:
+        out[ok] = values[idx[ok]]
+    return out
+
+
+def _reference_at(
+    ref: TrajectoryColumns | None, t_ns: NDArray[np.int64], n: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    nan = np.full((t_ns.size, n), np.nan)
+    if ref is None or ref.stamp_ns.size == 0:
+        return nan, nan.copy(), nan.copy()
+    idx = np.searchsorted(ref.stamp_ns, t_ns, side="right") - 1
+    ok = idx >= 0
+    k = np.where(ok, idx, 0)
+    dt = ((t_ns - ref.stamp_ns[k]) / 1e9)[:, None]
+    p, v, a = ref.positions[k], ref.velocities[k], ref.accelerations[k]
+    a0 = np.where(np.isnan(a), 0.0, a)
+    q_d = p + np.where(dt > 0, v * dt + 0.5 * a0 * dt * dt, 0.0)
+    qdot_d = v + np.where(dt > 0, a0 * dt, 0.0)
+    for arr in (q_d, qdot_d, a):
+        arr[~ok] = np.nan
+    return q_d, qdot_d, a.copy()
+
+
+def load_series(path: str | Path, topics: TopicNames | None = None) -> Series:
+    """Read a bag into a :class:`Series`.
+
+    Parameters
+    ----------
+    path : str or Path
+        Bag directory or ``.mcap`` file.
+    topics : TopicNames, optional
+        Topic names; the ARCHITECTURE.md defaults when None.
+
+    Returns
+    -------
+    Series
+
+    Raises
+    ------
+    BagError
+        On an unreadable bag, a wrong topic type, no ``/joint_states`` nor diagnostics, or
+        inconsistent diagnostics.
+    """
+    tn = topics or TopicNames()
+    source = str(path)
+    with open_bag(path) as bag:
+        cols = read_columns(
+            bag,
+            {
+                tn.joint_states: JOINT_STATE,
+                tn.reference: TRAJECTORY,
+                tn.commands: MULTI_ARRAY,
+                tn.diagnostics: MULTI_ARRAY,
+            },
+        )
+    js = cols.get(tn.joint_states)
+    diag = cols.get(tn.diagnostics)
+    ref = cols.get(tn.reference)
+    cmd = cols.get(tn.commands)
+    assert js is None or isinstance(js, JointStateColumns)
+    assert diag is None or isinstance(diag, MultiArrayColumns)
+    assert ref is None or isinstance(ref, TrajectoryColumns)
+    assert cmd is None or isinstance(cmd, MultiArrayColumns)
+
+    rows: dict[str, NDArray[np.float64]] = {}
+    controller, extra = None, {}
+    if diag is not None and diag.stamp_ns.size:
+        rows, controller, extra = _diagnostics_rows(diag, source)
+        t_ns = diag.stamp_ns
+        joints_label = _label_value(diag.labels, "joints") or ""
+        joints = tuple(joints_label.split(","))
+    elif js is not None and js.stamp_ns.size:
+        t_ns = js.stamp_ns
+        joints = js.names
+    else:
+        raise BagError(f"{source}: no {tn.diagnostics} and no {tn.joint_states} messages")
+    n = len(joints)
+    if js is not None and js.names and len(js.names) != n:
+        raise BagError(f"{source}: {len(js.names)} joints in {tn.joint_states}, {n} in diagnostics")
+
+    js_idx = _exact(js.stamp_ns, t_ns) if js is not None else np.full(t_ns.size, -1)
+    q = _pick(js.position, js_idx, n) if js is not None else np.full((t_ns.size, n), np.nan)
+    qdot = _pick(js.velocity, js_idx, n) if js is not None else np.full((t_ns.size, n), np.nan)
+    q_d, qdot_d, qddot_d = _reference_at(ref, t_ns, n)
+    e1 = rows["e1"] if "e1" in rows else q - q_d
+
+    if "tau_cmd" in rows:
+        tau, tau_source = rows["tau_cmd"], f"{tn.diagnostics} tau_cmd"
+    elif cmd is not None and cmd.stamp_ns.size and cmd.data.shape[1] == n:
+        tau = _pick(cmd.data, _exact(cmd.stamp_ns, t_ns), n)
+        tau_source = f"{tn.commands} data"
+    elif js is not None and js.stamp_ns.size:
+        nxt = np.where(js_idx >= 0, js_idx + 1, -1)
+        nxt[nxt >= js.stamp_ns.size] = -1
+        tau = _pick(js.effort, nxt, n)
+        if tau.shape[0] > 1:
+            tau[-1] = tau[-2]
+        tau_source = f"{tn.joint_states} effort of the next sample"
+    else:
+        tau, tau_source = np.full((t_ns.size, n), np.nan), "none"
+    return Series(
+        source=source,
+        joints=joints,
+        t_ns=t_ns,
+        q=q,
+        qdot=qdot,
+        q_d=q_d,
+        qdot_d=qdot_d,
+        qddot_d=qddot_d,
+        e1=e1,
+        tau=tau,
+        tau_source=tau_source,
+        fields=rows,
+        controller=controller,
+        labels=extra,
+    )

@@ -1,0 +1,674 @@
+"""Column-wise CDR decoding of the experiment topics, chunk by chunk, into numpy arrays.
+
+Idea: messages of one topic that share their *structure* -- the same length, the same strings
+(frame_id, joint names, layout labels) and the same sequence counts -- have every value at the
+same byte offset. For each chunk, the messages of a topic are grouped by length; the first
+message of a group is decoded by the small per-message CDR decoder below, which also records a
+:class:`Template` (which byte ranges are structure, where the values sit). Every message of the
+group whose structure bytes equal the template's is then decoded at once with strided
+``np.frombuffer``-style gathers. Messages that differ get their own template (a few rounds) and
+the rest are decoded one by one. Alignment (XCDR1, plain CDR) is relative to the byte after the
+4-byte encapsulation header; little- and big-endian payloads are both read.
+
+Types: sensor_msgs/msg/JointState, std_msgs/msg/Float64MultiArray (layout dim labels kept; a
+``stamp=<sec>.<nanosec>`` label becomes the time stamp, its digits decoded column-wise),
+trajectory_msgs/msg/JointTrajectory (preview windows) and rosgraph_msgs/msg/Clock.
+Memory: one decompressed chunk at a time plus the columns kept.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans
+
+__all__ = [
+    "JOINT_STATE",
+    "MULTI_ARRAY",
+    "TRAJECTORY",
+    "CLOCK",
+    "ClockColumns",
+    "JointStateColumns",
+    "MultiArrayColumns",
+    "Template",
+    "TrajectoryColumns",
+    "decode_message",
+    "read_columns",
+]
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+CLOCK = "rosgraph_msgs/msg/Clock"
+NS = 1_000_000_000
+_STAMP_LABEL = re.compile(r"^stamp=(\d+)\.(\d{9})$")
+_TEMPLATE_ROUNDS = 8
+
+Meta = tuple[object, ...]
+Arrays = dict[str, NDArray]
+Selection = slice | NDArray[np.intp] | None
+"""Columns of Float64MultiArray ``data`` to keep: a slice, an index array, or None for all."""
+
+
+@dataclass
+class Template:
+    """Byte layout of one message, shared by every message with the same structure.
+
+    Attributes
+    ----------
+    length : int
+        Message length [bytes].
+    little : bool
+        Little-endian payload.
+    struct : list of (int, int)
+        Byte ranges ``[a, b)`` that must be equal in every message of the layout.
+    ints : dict
+        Name -> (offset, dtype code) of 32-bit integer values (``"i4"``/``"u4"``).
+    floats : dict
+        Name -> (offset, count) of float64 runs.
+    digits : dict
+        Name -> (offset, width) of ASCII decimal digit runs inside strings.
+    meta : tuple
+        The structure in decoded form (names, labels, counts): equal for equal structure.
+    values : dict
+        The decoded values of the message the template was built from (arrays of one row).
+    """
+
+    length: int
+    little: bool
+    struct: list[tuple[int, int]] = field(default_factory=list)
+    ints: dict[str, tuple[int, str]] = field(default_factory=dict)
+    floats: dict[str, tuple[int, int]] = field(default_factory=dict)
+    digits: dict[str, tuple[int, int]] = field(default_factory=dict)
+    meta: Meta = ()
+    values: Arrays = field(default_factory=dict)
+
+
+class _Cdr:
+    """Per-message CDR decoder that records the :class:`Template` while it reads."""
+
+    def __init__(self, data: bytes, where: str) -> None:
+        if len(data) < 4:
+            raise BagError(f"{where}: message of {len(data)} bytes has no CDR header")
+        if data[0] != 0 or data[1] not in (0, 1):
+            raise BagError(f"{where}: unsupported CDR encapsulation {data[:2].hex()}")
+        self.data = data
+        self.where = where
+        self.pos = 4
+        little = data[1] == 1
+        self.end = "<" if little else ">"
+        self.t = Template(len(data), little, struct=[(0, 4)])
+
+    def _need(self, n: int) -> None:
+        if n < 0 or self.pos + n > len(self.data):
+            raise BagError(f"{self.where}: message is truncated or corrupt at byte {self.pos}")
+
+    def align(self, n: int) -> None:
+        self.pos += (-(self.pos - 4)) % n
+
+    def count(self) -> int:
+        """A sequence count or string length (structure)."""
+        self.align(4)
+        self._need(4)
+        value = int(np.frombuffer(self.data, self.end + "u4", 1, self.pos)[0])
+        self.t.struct.append((self.pos, self.pos + 4))
+        self.pos += 4
+        return value
+
+    def int32(self, name: str, code: str) -> int:
+        self.align(4)
+        self._need(4)
+        value = int(np.frombuffer(self.data, self.end + code, 1, self.pos)[0])
+        self.t.ints[name] = (self.pos, code)
+        self.t.values[name] = np.array([value], dtype=np.int64)
+        self.pos += 4
+        return value
+
+    def string(self, digits_name: str | None = None) -> str:
+        n = self.count()
+        self._need(n)
+        start = self.pos
+        raw = self.data[start : start + n]
+        self.pos += n
+        if n and raw[-1] != 0:
+            raise BagError(f"{self.where}: string at byte {start} is not NUL-terminated")
+        try:
+            text = raw[:-1].decode("utf-8") if n else ""
+        except UnicodeDecodeError as exc:
+            raise BagError(f"{self.where}: string at byte {start} is not UTF-8") from exc
+        m = _STAMP_LABEL.match(text) if digits_name else None
+        if m is None:
+            self.t.struct.append((start, start + n))
+            return text
+        sec_at, nsec_at = start + m.start(1), start + m.start(2)
+        self.t.struct.append((start, sec_at))
+        self.t.struct.append((nsec_at - 1, nsec_at))
+        self.t.struct.append((nsec_at + 9, start + n))
+        self.t.digits[f"{digits_name}.sec"] = (sec_at, nsec_at - 1 - sec_at)
+        self.t.digits[f"{digits_name}.nsec"] = (nsec_at, 9)
+        self.t.values[f"{digits_name}.sec"] = np.array([int(m.group(1))], dtype=np.int64)
+        self.t.values[f"{digits_name}.nsec"] = np.array([int(m.group(2))], dtype=np.int64)
+        return text
+
+    def floats(self, name: str) -> int:
+        n = self.count()
+        if n:
+            self.align(8)
+        self._need(8 * n)
+        self.t.floats[name] = (self.pos, n)
+        self.t.values[name] = np.frombuffer(self.data, self.end + "f8", n, self.pos)[None, :]
+        self.pos += 8 * n
+        return n
+
+    def stamp(self, name: str = "stamp") -> None:
+        self.int32(f"{name}.sec", "i4")
+        self.int32(f"{name}.nsec", "u4")
+
+    def done(self, meta: Meta) -> Template:
+        if self.pos > len(self.data):
+            raise BagError(f"{self.where}: message is truncated")
+        self.t.meta = meta
+        return self.t
+
+
+def _decode_joint_state(c: _Cdr) -> Meta:
+    c.stamp()
+    c.string()  # frame_id (structure, ignored)
+    names = tuple(c.string() for _ in range(c.count()))
+    counts = tuple(c.floats(f) for f in ("position", "velocity", "effort"))
+    return (names, counts)
+
+
+def _decode_multi_array(c: _Cdr) -> Meta:
+    dims = []
+    for i in range(c.count()):
+        label = c.string(digits_name=f"label{i}")
+        size = c.count()
+        stride = c.count()
+        dims.append((label, size, stride, f"label{i}.sec" in c.t.digits))
+    c.count()  # data_offset (structure)
+    n = c.floats("data")
+    return (tuple(dims), n)
+
+
+def _decode_trajectory(c: _Cdr) -> Meta:
+    c.stamp()
+    c.string()
+    names = tuple(c.string() for _ in range(c.count()))
+    shape = []
+    for i in range(c.count()):
+        counts = tuple(
+            c.floats(f"{i}.{f}") for f in ("positions", "velocities", "accelerations", "effort")
+        )
+        c.stamp(f"{i}.tfs")
+        shape.append(counts)
+    return (names, tuple(shape))
+
+
+def _decode_clock(c: _Cdr) -> Meta:
+    c.stamp()
+    return ()
+
+
+_DECODERS: dict[str, Callable[[_Cdr], Meta]] = {
+    JOINT_STATE: _decode_joint_state,
+    MULTI_ARRAY: _decode_multi_array,
+    TRAJECTORY: _decode_trajectory,
+    CLOCK: _decode_clock,
+}
+
+
+def decode_message(msg_type: str, data: bytes, where: str = "message") -> Template:
+    """Decode one CDR message of a supported type (per-message path).
+
+    Parameters
+    ----------
+    msg_type : str
+        One of ``JOINT_STATE``, ``MULTI_ARRAY``, ``TRAJECTORY``, ``CLOCK``.
+    data : bytes
+        Serialized message, encapsulation header included.
+    where : str
+        Context for error messages.
+
+    Returns
+    -------
+    Template
+        Its layout; ``meta`` holds the structure (names, labels, counts) and ``values`` the
+        values, each an array with one leading row.
+
+    Raises
+    ------
+    BagError
+        On a truncated or corrupt message or an unsupported type.
+    """
+    decoder = _DECODERS.get(msg_type)
+    if decoder is None:
+        raise BagError(f"{where}: no decoder for type {msg_type}")
+    c = _Cdr(bytes(data), where)
+    return c.done(decoder(c))
+
+
+def _take(buf: NDArray[np.uint8], idx: NDArray[np.int64], width: int) -> NDArray[np.uint8]:
+    """(N, width) bytes starting at each offset of ``idx`` (a gather, one copy)."""
+    view = np.lib.stride_tricks.as_strided(buf, (buf.size - width + 1, width), (1, 1))
+    return view[idx]
+
+
+def _matching(t: Template, buf: NDArray[np.uint8], starts: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Rows whose structure bytes equal those of the first row (the template's message)."""
+    ok = np.ones(starts.size, dtype=bool)
+    for a, b in _merge(t.struct):
+        block = _take(buf, starts + a, b - a)
+        ok &= np.all(block == block[0], axis=1)
+    return ok
+
+
+def _merge(ranges: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(r for r in ranges if r[1] > r[0]):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def _extract(t: Template, buf: NDArray[np.uint8], starts: NDArray[np.int64]) -> Arrays:
+    e = "<" if t.little else ">"
+    out: Arrays = {}
+    for name, (off, code) in t.ints.items():
+        out[name] = _take(buf, starts + off, 4).view(e + code)[:, 0].astype(np.int64)
+    for name, (off, n) in t.floats.items():
+        if n:
+            out[name] = _take(buf, starts + off, 8 * n).view(e + "f8")
+        else:
+            out[name] = np.empty((starts.size, 0))
+    for name, (off, width) in t.digits.items():
+        d = _take(buf, starts + off, width).astype(np.int64) - 48
+        out[name] = d @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
+    return out
+
+
+def _digits_ok(t: Template, buf: NDArray[np.uint8], starts: NDArray[np.int64]) -> NDArray[np.bool_]:
+    ok = np.ones(starts.size, dtype=bool)
+    for off, width in t.digits.values():
+        d = _take(buf, starts + off, width)
+        ok &= np.all((d >= 48) & (d <= 57), axis=1)
+    return ok
+
+
+Sink = Callable[[Meta, Arrays, NDArray[np.int64]], None]
+
+
+def decode_spans(
+    msg_type: str, buf: NDArray[np.uint8], spans: MessageSpans, where: str, sink: Sink
+) -> None:
+    """Decode one topic's messages of a chunk column-wise; hand each layout's rows to ``sink``.
+
+    ``sink(meta, arrays, log_time)`` receives the structure, the value arrays (one row per
+    message) and the messages' log times [ns]; rows keep the spans' order within one call.
+    """
+    for length in np.unique(spans.length):
+        sel = np.flatnonzero(spans.length == length)
+        starts = spans.start[sel]
+        log_t = spans.log_time[sel]
+        for _ in range(_TEMPLATE_ROUNDS):
+            if starts.size == 0:
+                break
+            a = int(starts[0])
+            t = decode_message(msg_type, buf[a : a + int(length)].tobytes(), where)
+            ok = _matching(t, buf, starts) & _digits_ok(t, buf, starts)
+            ok[0] = True
+            sink(t.meta, _extract(t, buf, starts[ok]), log_t[ok])
+            starts, log_t = starts[~ok], log_t[~ok]
+        for a, lt in zip(starts.tolist(), log_t.tolist(), strict=True):
+            t = decode_message(msg_type, buf[a : a + int(length)].tobytes(), where)
+            sink(t.meta, t.values, np.array([lt], dtype=np.int64))
+
+
+# ----------------------------------------------------------------------------------------------
+# Column sets of each type
+# ----------------------------------------------------------------------------------------------
+
+
+def _stamp_ns(arrays: Arrays, name: str = "stamp") -> NDArray[np.int64]:
+    return arrays[f"{name}.sec"] * NS + arrays[f"{name}.nsec"]
+
+
+class _Rows:
+    """Growing list of row blocks per key, concatenated once at the end."""
+
+    def __init__(self) -> None:
+        self.blocks: dict[str, list[NDArray]] = {}
+
+    def add(self, **arrays: NDArray) -> None:
+        for k, v in arrays.items():
+            self.blocks.setdefault(k, []).append(v)
+
+    def get(self, key: str, empty: NDArray) -> NDArray:
+        blocks = self.blocks.get(key)
+        return np.concatenate(blocks) if blocks else empty
+
+
+def _order(stamp: NDArray[np.int64], log_time: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Indices sorting by stamp, keeping the first (by log time) of equal stamps."""
+    idx = np.lexsort((log_time, stamp))
+    keep = np.ones(idx.size, dtype=bool)
+    keep[1:] = stamp[idx[1:]] != stamp[idx[:-1]]
+    return idx[keep]
+
+
+@dataclass(frozen=True)
+class JointStateColumns:
+    """JointState columns, sorted by stamp, duplicate stamps dropped (first kept).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Joint names.
+    stamp_ns : ndarray (N,) of int64
+        header.stamp [ns].
+    log_time : ndarray (N,) of int64
+        Record log time [ns].
+    position, velocity, effort : ndarray (N, n)
+        [rad], [rad/s], [N m]; NaN where a message left the field empty.
+    """
+
+    names: tuple[str, ...]
+    stamp_ns: NDArray[np.int64]
+    log_time: NDArray[np.int64]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    effort: NDArray[np.float64]
+
+
+class _JointStateSink:
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.names: tuple[str, ...] | None = None
+        self.rows = _Rows()
+
+    def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        names, counts = meta
+        assert isinstance(names, tuple) and isinstance(counts, tuple)
+        if self.names is None:
+            self.names = names
+        elif names != self.names:
+            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        n, rows = len(names), log_time.size
+        out = {}
+        for f, c in zip(("position", "velocity", "effort"), counts, strict=True):
+            if c == n:
+                out[f] = arrays[f]
+            elif c == 0:
+                out[f] = np.full((rows, n), np.nan)
+            else:
+                raise BagError(f"{self.topic}: {f} has {c} entries for {n} joints")
+        self.rows.add(stamp=_stamp_ns(arrays), log=log_time, **out)
+
+    def finish(self) -> JointStateColumns:
+        n = len(self.names or ())
+        stamp = self.rows.get("stamp", np.empty(0, np.int64))
+        log_t = self.rows.get("log", np.empty(0, np.int64))
+        idx = _order(stamp, log_t)
+        cols = [self.rows.get(f, np.empty((0, n)))[idx] for f in ("position", "velocity", "effort")]
+        return JointStateColumns(self.names or (), stamp[idx], log_t[idx], *cols)
+
+
+@dataclass(frozen=True)
+class MultiArrayColumns:
+    """Float64MultiArray columns (commands, diagnostics), sorted by stamp, duplicates dropped.
+
+    Attributes
+    ----------
+    labels : tuple of str
+        Layout dim labels other than the stamp label, in order.
+    sizes : tuple of int
+        Their sizes.
+    stamp_ns : ndarray (N,) of int64
+        Stamp from the ``stamp=`` label [ns] (the log time when a message has none).
+    log_time : ndarray (N,) of int64
+        Record log time [ns].
+    data : ndarray (N, L) of float64
+        ``data`` of each message (only the kept rows when the reader was given a selection).
+    """
+
+    labels: tuple[str, ...]
+    sizes: tuple[int, ...]
+    stamp_ns: NDArray[np.int64]
+    log_time: NDArray[np.int64]
+    data: NDArray[np.float64]
+
+
+class _MultiArraySink:
+    def __init__(self, topic: str, keep: Callable[[tuple[str, ...]], Selection]) -> None:
+        self.topic = topic
+        self.keep = keep
+        self.layout: tuple[tuple[str, ...], tuple[int, ...]] | None = None
+        self.n_data: object = None
+        self.rows = _Rows()
+
+    def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        dims, n_data = meta
+        assert isinstance(dims, tuple)
+        labels = tuple(d[0] for d in dims if not d[3])
+        sizes = tuple(d[1] for d in dims if not d[3])
+        stamp_i = next((i for i, d in enumerate(dims) if d[3]), None)
+        if self.layout is None:
+            self.layout = (labels, sizes)
+            self.n_data = n_data
+        elif self.layout != (labels, sizes):
+            raise BagError(f"{self.topic}: layout changed from {self.layout[0]} to {labels}")
+        elif n_data != self.n_data:
+            raise BagError(f"{self.topic}: data length changed from {self.n_data} to {n_data}")
+        if stamp_i is None:
+            stamp = log_time
+        else:
+            stamp = arrays[f"label{stamp_i}.sec"] * NS + arrays[f"label{stamp_i}.nsec"]
+        data = arrays["data"]
+        sel = self.keep(labels)
+        self.rows.add(stamp=stamp, log=log_time, data=data if sel is None else data[:, sel])
+
+    def finish(self) -> MultiArrayColumns:
+        labels, sizes = self.layout or ((), ())
+        stamp = self.rows.get("stamp", np.empty(0, np.int64))
+        log_t = self.rows.get("log", np.empty(0, np.int64))
+        idx = _order(stamp, log_t)
+        data = self.rows.get("data", np.empty((0, 0)))[idx]
+        return MultiArrayColumns(labels, sizes, stamp[idx], log_t[idx], data)
+
+
+@dataclass(frozen=True)
+class TrajectoryColumns:
+    """Reference preview points that govern each instant, sorted by stamp.
+
+    Every window keeps only its points earlier than the next window's ``header.stamp`` (the
+    newer window supersedes the rest); the last window keeps all its points. So the latest
+    point at or before an instant belongs to the latest window that had started.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Joint names.
+    stamp_ns : ndarray (P,) of int64
+        Absolute point times, header.stamp + time_from_start [ns].
+    positions, velocities, accelerations : ndarray (P, n)
+        q_d [rad], q̇_d [rad/s], q̈_d [rad/s²] (NaN where a point left the field empty).
+    window_stamp_ns : ndarray (W,) of int64
+        header.stamp of every window [ns].
+    """
+
+    names: tuple[str, ...]
+    stamp_ns: NDArray[np.int64]
+    positions: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    accelerations: NDArray[np.float64]
+    window_stamp_ns: NDArray[np.int64]
+
+
+class _TrajectorySink:
+    """Collects windows as (header stamp, point stamps, p, v, a); trims on finish per batch."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.names: tuple[str, ...] | None = None
+        self.pending: list[tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]] = []
+        self.kept = _Rows()
+        self.windows: list[NDArray[np.int64]] = []
+
+    def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        names, shape = meta
+        assert isinstance(names, tuple) and isinstance(shape, tuple)
+        if self.names is None:
+            self.names = names
+        elif names != self.names:
+            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        n, rows, m = len(names), log_time.size, len(shape)
+        head = _stamp_ns(arrays)
+        fields = []
+        for k, f in enumerate(("positions", "velocities", "accelerations")):
+            block = np.full((rows, m, n), np.nan)
+            for i, counts in enumerate(shape):
+                if counts[k] == n:
+                    block[:, i, :] = arrays[f"{i}.{f}"]
+                elif counts[k] != 0:
+                    raise BagError(f"{self.topic}: point {i} {f} has {counts[k]} entries")
+            fields.append(block)
+        tfs = np.stack([_stamp_ns(arrays, f"{i}.tfs") for i in range(m)], axis=1).reshape(rows, m)
+        self.pending.append((head, log_time, head[:, None] + tfs, *fields))
+
+    def flush(self, final: bool = False) -> None:
+        """Trim the windows collected so far; the latest one waits for its successor."""
+        if not self.pending:
+            return
+        m_max = max(p[2].shape[1] for p in self.pending)
+
+        def pad(a: NDArray, fill: float) -> NDArray:
+            width = [(0, 0), (0, m_max - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
+            return np.pad(a, width, constant_values=fill)
+
+        head = np.concatenate([p[0] for p in self.pending])
+        log_t = np.concatenate([p[1] for p in self.pending])
+        pts = np.concatenate([pad(p[2], np.iinfo(np.int64).max) for p in self.pending])
+        vals = [np.concatenate([pad(p[k], np.nan) for p in self.pending]) for k in (3, 4, 5)]
+        order = np.lexsort((-log_t, head))  # by stamp; equal stamps: latest record first
+        keep = np.ones(order.size, dtype=bool)
+        keep[1:] = head[order[1:]] != head[order[:-1]]
+        order = order[keep]
+        head, log_t, pts = head[order], log_t[order], pts[order]
+        vals = [v[order] for v in vals]
+        last = head.size - 1
+        nxt = np.append(head[1:], np.iinfo(np.int64).max)
+        mask = (pts < nxt[:, None]) & (pts != np.iinfo(np.int64).max)
+        if not final:
+            mask[last] = False
+        self.kept.add(stamp=pts[mask], p=vals[0][mask], v=vals[1][mask], a=vals[2][mask])
+        self.windows.append(head[:last] if not final else head)
+        self.pending = []
+        if not final:
+            w = (head[last:], log_t[last:], pts[last:], *(v[last:] for v in vals))
+            self.pending = [w]
+
+    def finish(self) -> TrajectoryColumns:
+        self.flush(final=True)
+        n = len(self.names or ())
+        stamp = self.kept.get("stamp", np.empty(0, np.int64))
+        order = np.argsort(stamp, kind="stable")
+        keep = np.ones(order.size, dtype=bool)
+        keep[:-1] = stamp[order[1:]] != stamp[order[:-1]]  # equal stamps: the later one wins
+        order = order[keep]
+        get = [self.kept.get(k, np.empty((0, n)))[order] for k in ("p", "v", "a")]
+        windows = np.concatenate(self.windows) if self.windows else np.empty(0, np.int64)
+        return TrajectoryColumns(self.names or (), stamp[order], *get, np.sort(windows))
+
+
+@dataclass(frozen=True)
+class ClockColumns:
+    """/clock samples sorted by time: ``stamp_ns`` and ``log_time`` [ns]."""
+
+    stamp_ns: NDArray[np.int64]
+    log_time: NDArray[np.int64]
+
+
+class _ClockSink:
+    def __init__(self, topic: str) -> None:
+        self.rows = _Rows()
+
+    def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        self.rows.add(stamp=_stamp_ns(arrays), log=log_time)
+
+    def finish(self) -> ClockColumns:
+        stamp = self.rows.get("stamp", np.empty(0, np.int64))
+        log_t = self.rows.get("log", np.empty(0, np.int64))
+        idx = _order(stamp, log_t)
+        return ClockColumns(stamp[idx], log_t[idx])
+
+
+Columns = JointStateColumns | MultiArrayColumns | TrajectoryColumns | ClockColumns
+
+
+def read_columns(
+    bag: Bag,
+    topics: dict[str, str],
+    *,
+    keep: dict[str, Callable[[tuple[str, ...]], Selection]] | None = None,
+) -> dict[str, Columns]:
+    """Decode the given topics of a bag column-wise, in one pass over its chunks.
+
+    Parameters
+    ----------
+    bag : Bag
+        Open bag.
+    topics : dict of str to str
+        Topic -> expected message type (one of the supported types). Topics absent from the bag
+        are left out of the result; a present topic of another type is an error.
+    keep : dict, optional
+        For Float64MultiArray topics: a function of the layout labels returning the slice of
+        ``data`` to keep (None keeps all), to bound memory on long recordings.
+
+    Returns
+    -------
+    dict of str to columns
+        Topic -> :class:`JointStateColumns`, :class:`MultiArrayColumns`,
+        :class:`TrajectoryColumns` or :class:`ClockColumns`.
+
+    Raises
+    ------
+    BagError
+        On a wrong type, corrupt data, or a structure change (joint names, layout labels).
+    """
+    present = bag.topics()
+    sinks: dict[str, _JointStateSink | _MultiArraySink | _TrajectorySink | _ClockSink] = {}
+    for topic, msg_type in topics.items():
+        if topic not in present:
+            continue
+        bag.require(topic, msg_type)
+        if msg_type == JOINT_STATE:
+            sinks[topic] = _JointStateSink(topic)
+        elif msg_type == MULTI_ARRAY:
+            sinks[topic] = _MultiArraySink(topic, (keep or {}).get(topic, lambda _labels: None))
+        elif msg_type == TRAJECTORY:
+            sinks[topic] = _TrajectorySink(topic)
+        elif msg_type == CLOCK:
+            sinks[topic] = _ClockSink(topic)
+        else:
+            raise BagError(f"{topic}: no column decoder for {msg_type}")
+    for chunk in _chunks(bag, sinks):
+        for topic, spans in chunk.spans.items():
+            sink = sinks[topic]
+            decode_spans(topics[topic], chunk.buf, spans, f"{chunk.where} {topic}", sink)
+            if isinstance(sink, _TrajectorySink):
+                sink.flush()
+    return {topic: sink.finish() for topic, sink in sinks.items()}
+
+
+def _chunks(bag: Bag, topics: Iterable[str]) -> Iterable[ChunkData]:
+    wanted = list(topics)
+    if not wanted:
+        return []
+    return bag.chunks(wanted)

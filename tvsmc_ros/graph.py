@@ -1,0 +1,172 @@
+"""Start and stop the three node processes of the graph (ROS-free: importable without rclpy).
+
+>>> with Graph(params_file, env=env).start() as graph:   # doctest: +SKIP
+...     graph.wait("plant", timeout=30.0)
+
+Each node runs as ``<python> -m tvsmc_ros.nodes.<name> --ros-args --params-file <file>
+[extra args]`` with its stdout/stderr in ``<log_dir>/<name>.log``. :meth:`Graph.stop` sends
+SIGINT (the nodes exit 0 on it), then SIGKILL after a grace period. :func:`write_params` derives
+a parameters file from ``config/params.yaml`` with per-node overrides.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+import yaml
+
+NODES = ("plant", "trajectory", "controller")
+DEFAULT_PARAMS = Path(__file__).resolve().parents[1] / "config" / "params.yaml"
+
+
+def load_params(path: str | os.PathLike[str] = DEFAULT_PARAMS) -> dict[str, Any]:
+    """A parameters file as ``{node: {"ros__parameters": {...}}}``."""
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a ROS parameters file")
+    return data
+
+
+def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> None:
+    for key, value in changes.items():
+        if isinstance(value, Mapping) and isinstance(base.get(key), dict):
+            _merge(base[key], value)
+        else:
+            base[key] = value
+
+
+def write_params(
+    path: str | os.PathLike[str],
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    base: str | os.PathLike[str] = DEFAULT_PARAMS,
+) -> Path:
+    """Write ``base`` with ``overrides`` ({node: {param: value}}, nested dicts merged) to path."""
+    data = copy.deepcopy(load_params(base))
+    for node, params in (overrides or {}).items():
+        section = data.setdefault(node, {}).setdefault("ros__parameters", {})
+        _merge(section, params)
+    out = Path(path)
+    out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return out
+
+
+def realtime_overrides(**extra: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Overrides that switch every node to realtime (system clock), plus ``extra`` per node."""
+    out: dict[str, dict[str, Any]] = {
+        n: {"time_mode": "realtime", "use_sim_time": False} for n in NODES
+    }
+    for node, params in extra.items():
+        out.setdefault(node, {}).update(params)
+    return out
+
+
+def node_command(
+    name: str, params_file: str | os.PathLike[str], extra: Sequence[str] = (),
+    python: str = sys.executable,
+) -> list[str]:
+    """argv of one node process."""
+    return [python, "-m", f"tvsmc_ros.nodes.{name}", "--ros-args", "--params-file",
+            str(params_file), *extra]
+
+
+class Graph:
+    """The node processes of one run.
+
+    Parameters
+    ----------
+    params_file : path
+        ROS parameters file given to every node.
+    env : mapping, optional
+        Environment of the children (must carry ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE and
+        a PYTHONPATH that finds tvsmc_ros); default: this process's environment.
+    nodes : sequence of str
+        Which nodes to start (default plant, trajectory, controller), in this order.
+    extra_args : mapping, optional
+        node -> extra ``--ros-args`` arguments (e.g. ``["-p", "duration:=3.0"]``).
+    log_dir : path, optional
+        Where ``<node>.log`` files go (default: a new temporary directory).
+    """
+
+    def __init__(
+        self,
+        params_file: str | os.PathLike[str],
+        *,
+        env: Mapping[str, str] | None = None,
+        nodes: Sequence[str] = NODES,
+        extra_args: Mapping[str, Sequence[str]] | None = None,
+        log_dir: str | os.PathLike[str] | None = None,
+        python: str = sys.executable,
+    ) -> None:
+        self.params_file = Path(params_file)
+        self.env = dict(env if env is not None else os.environ)
+        self.nodes = tuple(nodes)
+        self.extra_args = {k: list(v) for k, v in (extra_args or {}).items()}
+        self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="tvsmc_graph_"))
+        self.python = python
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._logs: dict[str, IO[bytes]] = {}
+
+    def start(self) -> Graph:
+        """Start every node process (returns self)."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for name in self.nodes:
+            log = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in stop()
+            self._logs[name] = log
+            self.procs[name] = subprocess.Popen(
+                node_command(name, self.params_file, self.extra_args.get(name, ()), self.python),
+                env=self.env, stdout=log, stderr=subprocess.STDOUT,
+            )
+        return self
+
+    def log(self, name: str) -> str:
+        """The output of node ``name`` so far."""
+        path = self.log_dir / f"{name}.log"
+        return path.read_text(encoding="utf-8", errors="replace") if path.exists() else ""
+
+    def wait(self, name: str, timeout: float) -> int:
+        """Wait for node ``name`` to exit [s]; its return code (TimeoutExpired on timeout)."""
+        return self.procs[name].wait(timeout=timeout)
+
+    def alive(self) -> dict[str, bool]:
+        """node -> still running."""
+        return {name: p.poll() is None for name, p in self.procs.items()}
+
+    def stop(self, grace: float = 10.0) -> dict[str, int]:
+        """SIGINT every running node, SIGKILL after ``grace`` s; node -> return code."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + grace
+        codes: dict[str, int] = {}
+        for name, p in self.procs.items():
+            try:
+                codes[name] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = p.wait()
+        for log in self._logs.values():
+            log.close()
+        self._logs.clear()
+        return codes
+
+    def __enter__(self) -> Graph:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()

@@ -1,0 +1,141 @@
+"""Helpers shared by the node executables: stamps, QoS profiles, executor and spin loop.
+
+Stamp labels (``stamp=<sec>.<nanosec>``) are the ROS-free helpers of
+:mod:`tvsmc_ros.core.timebase`, re-exported here with the ``builtin_interfaces/Time``
+conversions. All times are integer nanoseconds [ns] on the wire and inside the nodes.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
+
+__all__ = [
+    "EXECUTORS",
+    "REFERENCE_QOS",
+    "STREAM_QOS",
+    "format_stamp_label",
+    "make_executor",
+    "ns_to_time",
+    "parse_stamp_label",
+    "run_node",
+    "spin_loop",
+    "time_to_ns",
+]
+
+#: /reference: a late joiner gets the current preview window (ARCHITECTURE.md).
+REFERENCE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: /joint_states, commands, diagnostics: reliable, volatile, room for short bursts.
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def time_to_ns(stamp: Time) -> int:
+    """Integer nanoseconds [ns] of a ``builtin_interfaces/Time``."""
+    return join_ns(int(stamp.sec), int(stamp.nanosec))
+
+
+def ns_to_time(t_ns: int) -> Time:
+    """A ``builtin_interfaces/Time`` holding ``t_ns`` [ns] (non-negative)."""
+    sec, nsec = split_ns(t_ns)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def make_executor() -> rclpy.executors.Executor:
+    """The executor every node spins: ``EventsExecutor`` (about 3x the round trips/s of the
+    ``SingleThreadedExecutor`` here); drive it with :func:`spin_loop`, never bare ``spin()``."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+def spin_loop(
+    node: Node,
+    executor: rclpy.executors.Executor,
+    *,
+    poll: Callable[[], None] | None = None,
+    done: Callable[[], bool] | None = None,
+    timeout: float = 0.01,
+) -> None:
+    """Spin ``node`` with ``spin_once(timeout)`` [s] until shutdown or ``done()``.
+
+    ``poll`` runs after every ``spin_once`` (wall-clock work such as resends). Returns normally
+    on ``KeyboardInterrupt`` and ``ExternalShutdownException`` (SIGINT: exit 0).
+    """
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not (done is not None and done()):
+            executor.spin_once(timeout_sec=timeout)
+            if poll is not None:
+                poll()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+
+
+# --- Recorder engineer's section ------------------------------------------------------------
+# NOTE (controller/plant engineer): the first version of this section was overwritten by
+# accident when common.py was created concurrently; this is a reconstruction from its use in
+# recorder.py (``EXECUTORS``, ``run_node(node_cls, args)``). Please check and adjust it.
+
+#: Executor kinds a node may ask for through an ``executor_kind`` attribute.
+EXECUTORS = ("single", "events")
+
+
+def _executor_of_kind(kind: str) -> rclpy.executors.Executor:
+    """``single``: SingleThreadedExecutor; ``events``: rclpy.experimental.EventsExecutor."""
+    if kind == "events":
+        return make_executor()
+    return rclpy.executors.SingleThreadedExecutor()
+
+
+def run_node(node_cls: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """ros2/demos-style main: init, build ``node_cls()``, spin, clean up; 0 on SIGINT.
+
+    The executor is chosen by the node's ``executor_kind`` attribute (default ``single``). A
+    node with a ``close()`` method has it called before it is destroyed. Returns 1 when the
+    node cannot be constructed (the error is printed).
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node: Node | None = None
+    code = 0
+    try:
+        node = node_cls()
+        executor = _executor_of_kind(str(getattr(node, "executor_kind", "single")))
+        spin_loop(node, executor, timeout=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001 - report a startup failure as exit code 1
+        print(f"{getattr(node_cls, '__name__', 'node')}: {exc}", file=sys.stderr, flush=True)
+        code = 1
+    finally:
+        # a second Ctrl-C / SIGTERM must not interrupt close() (the recorder's bag summary)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,313 @@
+"""``controller`` node: RTVSMC/ATVSMC (any mode of the core registry) on ROS 2.
+
+Subscribes ``/joint_states`` and ``/reference``; publishes the saturated command on
+``/effort_controller/commands`` (layout label ``stamp=`` of the JointState it answers) and
+``/tvsmc/diagnostics``. Services: ``~/rearm`` (std_srvs/Trigger) and the standard parameter
+services.
+
+Per state sample
+    1. validate the JointState (names, lengths, finite values); a malformed or (realtime)
+       stale one is counted in ``rejected_inputs`` and never answered;
+    2. a stamp equal to the last answered one gets the cached command (no recompute: the
+       adaptive state must not advance twice);
+    3. look the reference up at the stamp (:mod:`tvsmc_ros.nodes.reference_lookup`): exact grid
+       point, else (realtime only) 2nd-order Taylor within two periods; none: wait, no command.
+       Lockstep never extrapolates, so a lockstep run is bit-identical to the offline simulator;
+    4. apply a pending parameter change / mode switch / re-arm, step the law, publish.
+
+Parameters
+    ``mode`` (a key of :data:`tvsmc_ros.nodes.params.MODES`), every config field (same name,
+    descriptor from the field metadata), ``gravity_form``, ``joint_names``, ``time_mode``,
+    ``state_timeout`` and ``reference_timeout`` [s] (realtime staleness: state stamp older
+    than ``state_timeout`` vs the node clock, or no ``/reference`` for ``reference_timeout``
+    wall seconds). Runtime sets are validated by building the whole new config (atomic sets are
+    refused as a whole, with the ConfigError text); valid values take effect at the next step.
+    A change of ``tf``, ``n``, ``p`` or ``mode`` re-arms the manoeuvre from the current state.
+
+Mode switches are bumpless: the new law is re-armed at the switch (A from the current errors,
+so s = 0), and with s = 0 both TVSMC laws reduce to the same equivalent control. The ATVSMC
+estimates d̂ are kept when leaving ``atvsmc`` and restored (as ``d_hat_init``) when switching
+back (:data:`CARRY_OVER`).
+
+Realtime: the controller computes on each new state (event-driven) rather than on its own
+timer: the plant's loop already paces samples at h, so an own timer would add up to one period
+of latency and a second, drifting clock (bench/bench_realtime.py measures the resulting rate).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from tvsmc_ros.core.config import ConfigError, one_of, positive
+from tvsmc_ros.core.controllers import Controller, build_controller
+from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
+from tvsmc_ros.nodes.common import REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop
+from tvsmc_ros.nodes.messages import (
+    MessageError,
+    ReferenceWindow,
+    command,
+    diagnostics,
+    read_joint_state,
+)
+from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config, values_of
+from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
+
+TIME_MODES = ("lockstep", "realtime")
+#: Parameters whose change re-arms the manoeuvre from the current state.
+REARM_ON = frozenset({"tf", "n", "p", "mode"})
+_WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
+
+
+def _save_estimates(ctrl: Controller) -> dict[str, Any]:
+    return {"d_hat_init": tuple(float(v) for v in ctrl.d_hat)}  # type: ignore[attr-defined]
+
+
+#: mode -> function giving the config overrides that carry a law's internal state to the
+#: next activation of the same mode (ATVSMC: the estimates d̂ become d_hat_init).
+CARRY_OVER: dict[str, Callable[[Controller], dict[str, Any]]] = {"atvsmc": _save_estimates}
+
+
+class ControllerNode(Node):
+    """The controller process: parameters, law, state/reference handling, publishing."""
+
+    def __init__(self) -> None:
+        super().__init__("controller")
+        self.mode = str(declare(self, "mode", "rtvsmc", f"control law: {', '.join(MODES)}",
+                                read_only=False))
+        self.values = declare_config(self)
+        gravity_form = str(declare(self, "gravity_form", "printed", "eq 74 gravity form"))
+        one_of("gravity_form", gravity_form, GRAVITY_FORMS)
+        self.joint_names = [str(v) for v in declare(
+            self, "joint_names", ["joint1", "joint2"], "joint names, in order")]
+        self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
+        one_of("time_mode", self.time_mode, TIME_MODES)
+        self.state_timeout = positive("state_timeout", declare(
+            self, "state_timeout", 0.02, "realtime: refuse states older than this [s]",
+            read_only=False))
+        self.reference_timeout = positive("reference_timeout", declare(
+            self, "reference_timeout", 1.0,
+            "realtime: no command when /reference is silent this long [s]", read_only=False))
+        self.period_ns = 0
+        self.model = TwoLinkArm.nominal(gravity_form)
+        if len(self.joint_names) != self.model.n_joints:
+            raise ConfigError("joint_names", self.joint_names,
+                              f"must name {self.model.n_joints} joints")
+        self.config = build_config(self.mode, self.values)
+        self.ctrl = build_controller(self.mode, self.model, self.config)
+        self._carried: dict[str, dict[str, Any]] = {}
+        self._pending: tuple[str, Any, bool] | None = None
+        self._rearm = False
+        self.rejected = 0
+        self.answered = 0
+        self._last: tuple[int, Float64MultiArray] | None = None
+        self._ref_at = -1.0
+        self.refs = ReferenceBuffer(0)
+        self._epoch_ns: int | None = None
+        self._hold: np.ndarray | None = None
+        self._warm_up()
+        self._cmd_pub = self.create_publisher(
+            Float64MultiArray, "/effort_controller/commands", STREAM_QOS)
+        self._diag_pub = self.create_publisher(Float64MultiArray, "/tvsmc/diagnostics", STREAM_QOS)
+        self.create_subscription(JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS)
+        self.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS)
+        self.create_service(Trigger, "~/rearm", self._on_rearm)
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._accept)
+        self.get_logger().info(f"ready: mode {self.mode}, {self.time_mode}")
+
+    def _warm_up(self) -> None:
+        """Compile (or load from cache) the law kernels on a throwaway controller."""
+        probe = build_controller(self.mode, self.model, self.config)
+        z = np.zeros(self.model.n_joints)
+        probe.step(0.0, z + 1.0, z, z, z, z)
+        probe.step(1e-3, z + 1.0, z, z, z, z)
+
+    # --- parameters --------------------------------------------------------------------------
+
+    def _proposal(self, params: Sequence[Parameter]) -> tuple[str, Any, dict[str, Any]]:
+        """(mode, config, values) after ``params``; raises ConfigError."""
+        new = values_of(params)
+        values = {**self.values, **{k: v for k, v in new.items() if k in self.values}}
+        mode = str(new.get("mode", self.mode))
+        for name in ("state_timeout", "reference_timeout"):
+            if name in new:
+                positive(name, new[name])
+        return mode, build_config(mode, values), values
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            self._proposal(params)
+        except ConfigError as exc:
+            self.get_logger().warning(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _accept(self, params: list[Parameter]) -> None:
+        mode, cfg, values = self._proposal(params)
+        names = {p.name for p in params}
+        self.state_timeout = float(self.get_parameter("state_timeout").value)
+        self.reference_timeout = float(self.get_parameter("reference_timeout").value)
+        rearm = bool(names & REARM_ON)
+        if self._pending is not None:
+            rearm = rearm or self._pending[2]
+        self.values = values
+        self._pending = (mode, cfg, rearm)
+        self.get_logger().info(
+            f"parameters {sorted(names)} accepted (next step{', re-arm' if rearm else ''})")
+
+    def _apply_pending(self) -> None:
+        assert self._pending is not None
+        mode, cfg, rearm = self._pending
+        self._pending = None
+        if mode != self.mode:
+            if self.mode in CARRY_OVER:
+                self._carried[self.mode] = CARRY_OVER[self.mode](self.ctrl)
+            carried = self._carried.get(mode, {})
+            start_cfg = dataclasses.replace(cfg, **carried) if carried else cfg
+            self.ctrl = build_controller(mode, self.model, start_cfg)
+            self.ctrl.request_rearm()
+            self.mode = mode
+        elif hasattr(self.ctrl, "reconfigure"):
+            self.ctrl.reconfigure(cfg, rearm=rearm)
+        else:
+            self.ctrl = build_controller(mode, self.model, cfg)
+        self.config = cfg
+
+    def _on_rearm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._rearm = True
+        response.success = True
+        response.message = "manoeuvre re-armed from the state of the next step"
+        self.get_logger().info("re-arm requested")
+        return response
+
+    # --- inputs ------------------------------------------------------------------------------
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(
+            f"input refused ({self.rejected} so far): {reason}", throttle_duration_sec=_WARN_PERIOD)
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            window = ReferenceWindow.from_msg(msg, self.joint_names)
+        except MessageError as exc:
+            self._reject(f"reference: {exc}")
+            return
+        if len(window.offsets_ns) > 1:
+            self.period_ns = int(window.offsets_ns[1] - window.offsets_ns[0])
+            self.refs.max_extrapolation_ns = 2 * self.period_ns
+        self.refs.add(window)
+        self._ref_at = time.monotonic()
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            state = read_joint_state(msg, self.joint_names)
+        except MessageError as exc:
+            self._reject(f"joint state: {exc}")
+            return
+        if self._last is not None and state.t_ns == self._last[0]:
+            self._cmd_pub.publish(self._last[1])  # duplicate: cached answer, no recompute
+            return
+        realtime = self.time_mode == "realtime"
+        if realtime:
+            age = self.get_clock().now().nanoseconds - state.t_ns
+            if age > self.state_timeout * 1e9:
+                self._reject(f"stale joint state ({age / 1e6:.2f} ms old)")
+                return
+            if self._epoch_ns is None:
+                self._epoch_ns = state.t_ns
+        ref = self._reference(state.q, state.t_ns, realtime)
+        if ref is None:
+            return
+        if self._pending is not None:
+            self._apply_pending()
+        if self._rearm:
+            self._rearm = False
+            self.ctrl.request_rearm()
+        try:
+            t = (state.t_ns - (self._epoch_ns or 0)) / 1e9
+            out = self.ctrl.step(t, state.q, state.dq, ref.qd, ref.dqd, ref.ddqd)
+        except (ValueError, FloatingPointError) as exc:
+            self._reject(f"law refused the step: {exc}")
+            return
+        cmd = command(state.t_ns, out.tau_cmd)
+        self._cmd_pub.publish(cmd)
+        self._last = (state.t_ns, cmd)
+        self.answered += 1
+        tau_max = float(getattr(self.config, "tau_max", np.inf))
+        saturated = (np.abs(out.tau_unsat) > tau_max) | (np.abs(out.tau_unsat - out.tau_cmd) > 1e-9)
+        rows: dict[str, Any] = {
+            "e1": out.e1, "e2": out.e2, "s": out.s, "z": out.z, "tau_unsat": out.tau_unsat,
+            "tau_cmd": out.tau_cmd, "saturated": saturated.astype(np.float64),
+            "t_manoeuvre": out.t_manoeuvre, **out.scalars,
+            "rejected_inputs": float(self.rejected),
+            "safe_hold": float(self._hold is not None),
+        }
+        self._diag_pub.publish(diagnostics(state.t_ns, self.mode, self.joint_names, rows))
+
+
+    def _reference(self, q: np.ndarray, t_ns: int, realtime: bool) -> ReferenceSample | None:
+        """The reference at ``t_ns``; realtime: a safe hold of ``q`` when /reference is stale.
+
+        Lockstep (and realtime before the first window) waits: None, no command. In realtime,
+        when no window arrived for ``reference_timeout`` s or the stamp is past every window
+        (beyond the extrapolation limit), the law tracks a hold of the position measured when
+        the reference went stale (``safe_hold`` = 1 in the diagnostics) instead of stale data.
+        """
+        fresh = self._ref_at >= 0 and time.monotonic() - self._ref_at <= self.reference_timeout
+        ref = self.refs.lookup(t_ns, allow_extrapolation=realtime) if fresh or not realtime \
+            else None
+        if ref is not None:
+            if self._hold is not None:
+                self._hold = None
+                self._rearm = True
+                self.get_logger().info("fresh reference: safe hold released, re-armed")
+            return ref
+        if not realtime or self._ref_at < 0:
+            self.get_logger().info(
+                f"waiting for a reference at t={t_ns} ns", throttle_duration_sec=_WARN_PERIOD)
+            return None
+        if self._hold is None:
+            self._hold = q.copy()
+            self._rearm = True
+            self._reject("no fresh /reference: safe hold of the current position")
+        z = np.zeros_like(self._hold)
+        return ReferenceSample(self._hold, z, z, False)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``controller`` executable (ros2/demos style; 0 on SIGINT)."""
+    rclpy.init(args=list(args) if args is not None else None)
+    node: ControllerNode | None = None
+    code = 0
+    try:
+        node = ControllerNode()
+        spin_loop(node, make_executor(), timeout=0.05)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"controller: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

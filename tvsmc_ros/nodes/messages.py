@@ -1,0 +1,242 @@
+"""Message <-> numpy conversions and layouts of every topic of the graph (ARCHITECTURE.md).
+
+- ``/joint_states``: :func:`joint_state` / :func:`read_joint_state`;
+- ``/effort_controller/commands``: :func:`command` / :func:`read_command` (``stamp=`` label);
+- ``/tvsmc/diagnostics``: :func:`diagnostics` (2-D [field x joint] with labelled dims);
+- ``/reference``: :func:`reference_window` / :class:`ReferenceWindow`.
+
+Readers validate: a wrong length, a non-finite value or a missing stamp label raises
+:class:`MessageError` with the reason, so a malformed message never reaches an actuator.
+"""
+
+from __future__ import annotations
+
+from array import array
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from rclpy.duration import Duration
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from tvsmc_ros.core.timebase import format_stamp_label, parse_stamp_label
+from tvsmc_ros.nodes.common import ns_to_time, time_to_ns
+
+FloatArray = NDArray[np.float64]
+
+
+class MessageError(ValueError):
+    """A received message is malformed (the reason is the message text)."""
+
+
+def _doubles(values: FloatArray | Sequence[float]) -> array:
+    """An ``array('d')``: the fastest value rclpy accepts for a float64 sequence field."""
+    return array("d", np.asarray(values, dtype=np.float64).tobytes())
+
+
+def _finite(name: str, values: Sequence[float], n: int) -> FloatArray:
+    if isinstance(values, array) and values.typecode == "d":
+        out = np.frombuffer(values, dtype=np.float64).copy()  # rclpy's float64[]: no loop
+    else:
+        out = np.array(values, dtype=np.float64)
+    if out.shape != (n,):
+        raise MessageError(f"{name} has {out.size} values, expected {n}")
+    if not np.isfinite(out).all():
+        raise MessageError(f"{name} contains NaN or inf")
+    return out
+
+
+# --- /joint_states ----------------------------------------------------------------------------
+
+
+def joint_state(
+    t_ns: int, names: Sequence[str], q: FloatArray, dq: FloatArray, effort: FloatArray
+) -> JointState:
+    """JointState at plant time ``t_ns`` [ns]: q [rad], q̇ [rad/s], applied effort [N m]."""
+    msg = JointState()
+    msg.header.stamp = ns_to_time(t_ns)
+    msg.name = list(names)
+    msg.position = _doubles(q)
+    msg.velocity = _doubles(dq)
+    msg.effort = _doubles(effort)
+    return msg
+
+
+@dataclass(frozen=True)
+class StateSample:
+    """A validated joint state: stamp [ns], q [rad], q̇ [rad/s], effort [N m]."""
+
+    t_ns: int
+    q: FloatArray
+    dq: FloatArray
+    effort: FloatArray
+
+
+def read_joint_state(msg: JointState, names: Sequence[str]) -> StateSample:
+    """Validate a JointState against the expected joint ``names`` (order included)."""
+    n = len(names)
+    if msg.name != names and list(msg.name) != list(names):
+        raise MessageError(f"joint names {list(msg.name)} differ from {list(names)}")
+    q = _finite("position", msg.position, n)
+    dq = _finite("velocity", msg.velocity, n)
+    effort = _finite("effort", msg.effort, n) if len(msg.effort) else np.zeros(n)
+    return StateSample(time_to_ns(msg.header.stamp), q, dq, effort)
+
+
+# --- /effort_controller/commands ----------------------------------------------------------------
+
+
+def _dim(label: str, size: int, stride: int) -> MultiArrayDimension:
+    return MultiArrayDimension(label=label, size=size, stride=stride)
+
+
+def command(t_ns: int, tau: FloatArray) -> Float64MultiArray:
+    """Torque command [N m] answering the sample stamped ``t_ns`` [ns]."""
+    n = len(tau)
+    msg = Float64MultiArray()
+    msg.layout = MultiArrayLayout(
+        dim=[_dim("joint", n, n), _dim(format_stamp_label(t_ns), 1, 1)], data_offset=0
+    )
+    msg.data = _doubles(tau)
+    return msg
+
+
+def command_stamp(msg: Float64MultiArray) -> int | None:
+    """The ``stamp=`` label of a command [ns], or None when it carries none."""
+    for dim in msg.layout.dim[1:]:
+        t_ns = parse_stamp_label(dim.label)
+        if t_ns is not None:
+            return t_ns
+    return None
+
+
+def read_command(msg: Float64MultiArray, n_joints: int) -> tuple[int, FloatArray]:
+    """(stamp [ns], torque [N m]) of a command; raises MessageError when malformed."""
+    t_ns = command_stamp(msg)
+    if t_ns is None:
+        raise MessageError("command carries no 'stamp=<sec>.<nanosec>' layout label")
+    return t_ns, _finite("command data", msg.data, n_joints)
+
+
+# --- /tvsmc/diagnostics -------------------------------------------------------------------------
+
+
+def diagnostics(
+    t_ns: int,
+    mode: str,
+    joints: Sequence[str],
+    rows: dict[str, FloatArray | float],
+) -> Float64MultiArray:
+    """2-D [field x joint] diagnostics; scalar rows are broadcast over the joints."""
+    n = len(joints)
+    names = list(rows)
+    data = np.empty((len(names), n))
+    for i, name in enumerate(names):
+        data[i] = rows[name]
+    f = len(names)
+    msg = Float64MultiArray()
+    msg.layout = MultiArrayLayout(
+        dim=[
+            _dim("fields=" + ",".join(names), f, f * n),
+            _dim("joints=" + ",".join(joints), n, n),
+            _dim(format_stamp_label(t_ns), 1, 1),
+            _dim(f"controller={mode}", 1, 1),
+        ],
+        data_offset=0,
+    )
+    msg.data = _doubles(data.ravel())
+    return msg
+
+
+def read_diagnostics(msg: Float64MultiArray) -> tuple[int, dict[str, FloatArray]]:
+    """(stamp [ns], field -> (n,) values) of a diagnostics message (by labels)."""
+    dims = msg.layout.dim
+    if len(dims) < 3 or not dims[0].label.startswith("fields="):
+        raise MessageError("not a diagnostics layout")
+    names = dims[0].label[len("fields="):].split(",")
+    n = int(dims[1].size)
+    t_ns = parse_stamp_label(dims[2].label)
+    if t_ns is None:
+        raise MessageError("diagnostics carry no stamp label")
+    data = np.array(msg.data, dtype=np.float64).reshape(len(names), n)
+    return t_ns, {name: data[i] for i, name in enumerate(names)}
+
+
+# --- /reference ---------------------------------------------------------------------------------
+
+
+def reference_window(
+    t0_ns: int,
+    period_ns: int,
+    names: Sequence[str],
+    q: FloatArray,
+    dq: FloatArray,
+    ddq: FloatArray,
+) -> JointTrajectory:
+    """Preview window starting at ``t0_ns`` [ns]: rows of q_d, q̇_d, q̈_d, one per period."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_time(t0_ns)
+    msg.joint_names = list(names)
+    points = []
+    for i in range(q.shape[0]):
+        pt = JointTrajectoryPoint()
+        pt.positions = _doubles(q[i])
+        pt.velocities = _doubles(dq[i])
+        pt.accelerations = _doubles(ddq[i])
+        pt.time_from_start = Duration(nanoseconds=i * period_ns).to_msg()
+        points.append(pt)
+    msg.points = points
+    return msg
+
+
+@dataclass(frozen=True)
+class ReferenceWindow:
+    """A received preview window: point i at ``t0_ns + offsets_ns[i]``; arrays (P, n)."""
+
+    t0_ns: int
+    offsets_ns: NDArray[np.int64]
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+
+    @property
+    def last_ns(self) -> int:
+        """Time of the last point [ns]."""
+        return self.t0_ns + int(self.offsets_ns[-1])
+
+    @classmethod
+    def from_msg(cls, msg: JointTrajectory, names: Sequence[str]) -> ReferenceWindow:
+        """Validate a JointTrajectory window (names, sizes, finite values, increasing times)."""
+        if list(msg.joint_names) != list(names):
+            raise MessageError(f"reference joints {list(msg.joint_names)} differ from {names}")
+        if not msg.points:
+            raise MessageError("reference window has no points")
+        n = len(names)
+        p = len(msg.points)
+        q = np.empty((p, n))
+        dq = np.empty((p, n))
+        ddq = np.empty((p, n))
+        offsets = np.empty(p, dtype=np.int64)
+        for i, pt in enumerate(msg.points):
+            q[i] = _finite(f"points[{i}].positions", pt.positions, n)
+            dq[i] = _finite(f"points[{i}].velocities", pt.velocities, n)
+            ddq[i] = _finite(f"points[{i}].accelerations", pt.accelerations, n)
+            offsets[i] = time_to_ns(pt.time_from_start)
+        if p > 1 and not (np.diff(offsets) > 0).all():
+            raise MessageError("reference points are not strictly increasing in time")
+        return cls(time_to_ns(msg.header.stamp), offsets, q, dq, ddq)
+
+    def index_at(self, t_ns: int) -> int | None:
+        """Index of the point exactly at ``t_ns``, else None."""
+        i = int(np.searchsorted(self.offsets_ns, t_ns - self.t0_ns))
+        if i < len(self.offsets_ns) and self.t0_ns + int(self.offsets_ns[i]) == t_ns:
+            return i
+        return None
+
+    def latest_before(self, t_ns: int) -> int | None:
+        """Index of the latest point strictly before ``t_ns``, else None."""
+        i = int(np.searchsorted(self.offsets_ns, t_ns - self.t0_ns)) - 1
+        return i if i >= 0 else None

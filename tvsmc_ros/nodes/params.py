@@ -1,0 +1,139 @@
+"""ROS parameters <-> core configuration: declaration from dataclass metadata, validation.
+
+Every field of a controller config dataclass (e.g. :class:`TVSMCConfig`) becomes a ROS
+parameter of the same name whose :class:`ParameterDescriptor` is built from the field metadata
+(description with the unit, ``FloatingPointRange`` where min or max exist). Validation builds
+the whole config object, so a set of values that is invalid as a set is refused, with the
+:class:`ConfigError` message (field, value and rule) as the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import MISSING, Field, fields
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.core.controllers import CONTROLLERS
+
+#: Controller modes the node accepts -> their config dataclass (the core registry, so a mode
+#: added to ``CONTROLLERS`` is available on the ROS side without edits here).
+MODES: dict[str, type[Any]] = {mode: cfg_cls for mode, (_, cfg_cls) in CONTROLLERS.items()}
+
+_TYPE_NAMES = {
+    ParameterType.PARAMETER_BOOL: "bool",
+    ParameterType.PARAMETER_INTEGER: "integer",
+    ParameterType.PARAMETER_DOUBLE: "double",
+    ParameterType.PARAMETER_STRING: "string",
+    ParameterType.PARAMETER_DOUBLE_ARRAY: "double array",
+    ParameterType.PARAMETER_STRING_ARRAY: "string array",
+}
+
+
+def _default(f: Field[Any]) -> Any:
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:
+        return f.default_factory()
+    raise ConfigError(f.name, None, "config field has no default")
+
+
+def ros_value(value: Any) -> Any:
+    """A config value as a ROS parameter value (tuples become lists of float)."""
+    if isinstance(value, tuple | list):
+        return [float(v) for v in value]
+    if isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def config_value(value: Any) -> Any:
+    """A ROS parameter value as a config value (arrays become tuples)."""
+    if isinstance(value, list | tuple) or hasattr(value, "tolist"):
+        return tuple(value.tolist() if hasattr(value, "tolist") else value)
+    return value
+
+
+def field_descriptor(f: Field[Any], *, read_only: bool = False) -> ParameterDescriptor:
+    """The ParameterDescriptor of one config field, from its metadata."""
+    meta = f.metadata
+    unit = meta.get("unit", "")
+    text = meta.get("description", f.name) + (f" [{unit}]" if unit else "")
+    default = _default(f)
+    desc = ParameterDescriptor(name=f.name, description=text, read_only=read_only)
+    if isinstance(default, str):
+        desc.type = ParameterType.PARAMETER_STRING
+    elif isinstance(default, tuple | list):
+        desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+    else:
+        desc.type = ParameterType.PARAMETER_DOUBLE
+    lo, hi = meta.get("min"), meta.get("max")
+    if desc.type == ParameterType.PARAMETER_DOUBLE and (lo is not None or hi is not None):
+        desc.floating_point_range = [
+            FloatingPointRange(
+                from_value=-math.inf if lo is None else float(lo),
+                to_value=math.inf if hi is None else float(hi),
+                step=0.0,
+            )
+        ]
+        bounds = f"range [{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+        desc.additional_constraints = f"{bounds}; the full rule is checked on set"
+    return desc
+
+
+def config_fields() -> dict[str, Field[Any]]:
+    """Every config field of every registered mode, by name (first declaration wins)."""
+    out: dict[str, Field[Any]] = {}
+    for cfg_cls in MODES.values():
+        for f in fields(cfg_cls):
+            out.setdefault(f.name, f)
+    return out
+
+
+def declare_config(node: Node) -> dict[str, Any]:
+    """Declare one parameter per config field; returns name -> current value (config form)."""
+    values: dict[str, Any] = {}
+    for name, f in config_fields().items():
+        p = node.declare_parameter(name, ros_value(_default(f)), field_descriptor(f))
+        values[name] = config_value(p.value)
+    return values
+
+
+def build_config(mode: str, values: Mapping[str, Any]) -> Any:
+    """The config object of ``mode`` from parameter values; raises ConfigError."""
+    if mode not in MODES:
+        raise ConfigError("mode", mode, f"must be one of {', '.join(MODES)}")
+    cfg_cls = MODES[mode]
+    own = {f.name: values[f.name] for f in fields(cfg_cls) if f.name in values}
+    return cfg_cls.from_mapping(own)
+
+
+def declare(
+    node: Node,
+    name: str,
+    default: Any,
+    description: str,
+    *,
+    read_only: bool = True,
+    extra: str = "",
+) -> Any:
+    """Declare a plain parameter (read-only by default: structural, fixed at startup)."""
+    desc = ParameterDescriptor(
+        name=name, description=description, read_only=read_only, additional_constraints=extra
+    )
+    return config_value(node.declare_parameter(name, default, desc).value)
+
+
+def values_of(params: Sequence[Parameter]) -> dict[str, Any]:
+    """name -> value (config form) of a list of rclpy Parameters."""
+    return {p.name: config_value(p.value) for p in params}
+
+
+def type_name(ptype: int) -> str:
+    """Readable name of a ParameterType constant."""
+    return _TYPE_NAMES.get(ptype, str(ptype))

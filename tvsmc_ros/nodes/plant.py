@@ -1,0 +1,311 @@
+"""``plant`` node: the simulated 2-link arm (:class:`tvsmc_ros.core.plant.Plant`) on ROS 2.
+
+Publishes ``/joint_states`` (q [rad], q̇ [rad/s], effort = torque applied over the interval that
+ended at the sample [N m]) and, in lockstep, ``/clock``; subscribes
+``/effort_controller/commands`` (Float64MultiArray with a ``stamp=`` layout label).
+
+Time modes (parameter ``time_mode``)
+------------------------------------
+lockstep
+    The plant owns time. It waits until the controller's endpoints are matched (nothing is
+    published before, so no late joiner misses a sample), then for k = 0, 1, ...: publishes
+    ``/clock`` (t_k) and the JointState (t_k), waits for the command whose stamp label equals
+    t_k (others are ignored, never matched by arrival order), applies it over [t_k, t_k + h)
+    and repeats. The same sample is re-sent every ``resend_timeout`` wall seconds while no
+    answer arrives. With ``duration`` > 0 it stops after N = duration/h steps, publishes the
+    final state at t_N and, when ``exit_on_done``, exits 0. This is exactly the loop of
+    :func:`tvsmc_ros.core.simulation.simulate`, so both give bit-identical trajectories.
+realtime
+    A dedicated loop thread integrates on the wall clock: sample k is due at
+    start + k h (absolute-deadline sleeping on CLOCK_MONOTONIC, timer slack lowered to 1 µs);
+    when the loop wakes up late by one or more periods it catches up by integrating the missed
+    intervals with the held command and publishes only the newest sample. Stamps are
+    ROS (system) time on the grid k h (start aligned to a multiple of h), so they fall on the
+    trajectory's grid. The latest command is held; when its stamp is older than
+    ``command_timeout`` the torque is zero.
+
+A malformed command (wrong length, NaN/inf, no stamp label) is refused with a throttled warning
+and never applied. Parameters are read-only at runtime (structural).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+import threading
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from tvsmc_ros.core.config import ConfigError, finite, one_of, positive
+from tvsmc_ros.core.disturbance import Disturbance
+from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
+from tvsmc_ros.core.plant import Plant
+from tvsmc_ros.core.timebase import to_ns
+from tvsmc_ros.nodes.common import STREAM_QOS, make_executor, ns_to_time, spin_loop
+from tvsmc_ros.nodes.messages import MessageError, joint_state, read_command
+from tvsmc_ros.nodes.params import declare
+
+TIME_MODES = ("lockstep", "realtime")
+_WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
+
+
+def lower_timer_slack(slack_ns: int = 1000) -> None:
+    """Lower this thread's timer slack [ns] (Linux prctl PR_SET_TIMERSLACK; no-op elsewhere)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(29, ctypes.c_ulong(slack_ns), 0, 0, 0)  # 29 = PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        pass
+
+
+class PlantNode(Node):
+    """The plant process: parameters, publishers, lockstep state machine, realtime loop."""
+
+    def __init__(self) -> None:
+        super().__init__("plant")
+        self._read_parameters()
+        self._clock_pub = (
+            self.create_publisher(Clock, "/clock", STREAM_QOS) if self.lockstep else None
+        )
+        self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_QOS)
+        self._cmd_sub = self.create_subscription(
+            Float64MultiArray, "/effort_controller/commands", self._on_command, STREAM_QOS
+        )
+        self.k = 0
+        self.effort = np.zeros(self.n_joints)
+        self.started = False
+        self.done = False
+        self.refused = 0
+        self._sent_at = 0.0
+        self._started_at = 0.0
+        self._lock = threading.Lock()
+        self._held: tuple[int, np.ndarray] | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._warm_up()
+        self.get_logger().info(
+            f"ready: {self.time_mode}, h={self.period_ns} ns, RK4 {self.plant.step_ns} ns, "
+            f"steps={self.n_steps or 'forever'}; waiting for the controller"
+        )
+
+    # --- setup -------------------------------------------------------------------------------
+
+    def _read_parameters(self) -> None:
+        gravity_form = str(declare(self, "gravity_form", "printed", "eq 74 gravity form"))
+        one_of("gravity_form", gravity_form, GRAVITY_FORMS)
+        factor = positive("plant_factor", declare(
+            self, "plant_factor", 1.2, "true-plant mass/inertia factor (eq 76) [-]"))
+        enabled = bool(declare(self, "disturbance.enabled", True, "eq 77 disturbance on/off"))
+        scale = float(declare(self, "disturbance.scale", 1.0, "eq 77 disturbance factor [-]"))
+        step = positive("integration_step", declare(
+            self, "integration_step", 1e-4, "RK4 step [s]"))
+        period = positive("control_period", declare(
+            self, "control_period", 1e-3, "control period h [s]"))
+        limit = float(declare(self, "effort_limit", 50.0, "actuator clip [N m] (inf: none)"))
+        self.joint_names = [str(v) for v in declare(
+            self, "joint_names", ["joint1", "joint2"], "joint names, in order")]
+        q0 = declare(self, "initial_q", [1.0, 1.5], "initial joint positions [rad]")
+        dq0 = declare(self, "initial_dq", [0.0, -2.0], "initial joint velocities [rad/s]")
+        self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
+        one_of("time_mode", self.time_mode, TIME_MODES)
+        duration = finite("duration", declare(
+            self, "duration", 0.0, "run length [s] (0: forever)"))
+        if duration < 0:
+            raise ConfigError("duration", duration, "must be >= 0 (0: forever)")
+        self.exit_on_done = bool(declare(
+            self, "exit_on_done", True, "exit 0 when duration has elapsed"))
+        self.command_timeout = positive("command_timeout", declare(
+            self, "command_timeout", 0.05, "realtime: zero torque after this command age [s]"))
+        self.resend_timeout = positive("resend_timeout", declare(
+            self, "resend_timeout", 0.5, "lockstep: re-send an unanswered sample after [wall s]"))
+        self.period_ns = to_ns(period)
+        step_ns = to_ns(step)
+        if self.period_ns % step_ns != 0:
+            raise ConfigError("integration_step", step, "must divide control_period")
+        self.plant = Plant(
+            TwoLinkArm.true_plant(gravity_form, factor),
+            Disturbance(enabled=enabled, scale=scale),
+            step_ns=step_ns,
+            effort_limit=limit,
+            q0=q0,
+            dq0=dq0,
+        )
+        self.n_joints = self.plant.model.n_joints
+        if len(self.joint_names) != self.n_joints:
+            raise ConfigError("joint_names", self.joint_names, f"must name {self.n_joints} joints")
+        self.n_steps = int(round(duration / period)) if duration > 0 else 0
+
+    def _warm_up(self) -> None:
+        """Compile (or load from cache) the RK4 kernel before declaring readiness."""
+        probe = Plant(self.plant.model, self.plant.disturbance, step_ns=self.plant.step_ns,
+                      effort_limit=self.plant.effort_limit, q0=self.plant.q, dq0=self.plant.dq)
+        probe.advance(0, self.period_ns, np.zeros(self.n_joints))
+
+    @property
+    def lockstep(self) -> bool:
+        """True in lockstep time mode."""
+        return self.time_mode == "lockstep"
+
+    def controller_matched(self) -> bool:
+        """The controller subscribes our states and publishes commands to us."""
+        return self._js_pub.get_subscription_count() > 0 and self._cmd_sub.get_publisher_count() > 0
+
+    # --- publishing --------------------------------------------------------------------------
+
+    def _publish_sample(self, t_ns: int) -> None:
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=ns_to_time(t_ns)))
+        self._js_pub.publish(
+            joint_state(t_ns, self.joint_names, self.plant.q, self.plant.dq, self.effort)
+        )
+        self._sent_at = time.monotonic()
+
+    # --- lockstep ----------------------------------------------------------------------------
+
+    def poll(self) -> None:
+        """Wall-clock work after each spin: start when matched, re-send unanswered samples."""
+        if self.done:
+            return
+        if not self.started:
+            if self.controller_matched():
+                self.started = True
+                self._started_at = time.monotonic()
+                if self.lockstep:
+                    self.get_logger().info("controller matched: step 0")
+                    self._publish_sample(0)
+                else:
+                    self._start_realtime()
+            return
+        if self.lockstep and time.monotonic() - self._sent_at > self.resend_timeout:
+            self.get_logger().warning(
+                f"no command for t={self.k * self.period_ns} ns after "
+                f"{self.resend_timeout} s: re-sending", throttle_duration_sec=_WARN_PERIOD)
+            self._publish_sample(self.k * self.period_ns)
+
+    def _refuse(self, reason: str) -> None:
+        self.refused += 1
+        self.get_logger().warning(
+            f"command refused ({self.refused} so far): {reason}", throttle_duration_sec=_WARN_PERIOD
+        )
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            t_ns, tau = read_command(msg, self.n_joints)
+        except MessageError as exc:
+            self._refuse(str(exc))
+            return
+        if not self.lockstep:
+            with self._lock:
+                if self._held is None or t_ns >= self._held[0]:
+                    self._held = (t_ns, tau)
+            return
+        t_k = self.k * self.period_ns
+        if not self.started or self.done or t_ns != t_k:
+            return  # an answer to another sample (e.g. a duplicate): never applied
+        self.effort = self.plant.advance(t_k, self.period_ns, tau)
+        self.k += 1
+        if self.n_steps and self.k >= self.n_steps:
+            self._publish_sample(self.k * self.period_ns)
+            self._finish()
+            return
+        self._publish_sample(self.k * self.period_ns)
+
+    def _finish(self) -> None:
+        self.done = True
+        wall = time.monotonic() - self._started_at
+        self.get_logger().info(
+            f"done after {self.k} steps (t={self.k * self.period_ns / 1e9:g} s) in {wall:.3f} "
+            f"wall s ({self.k / wall:.1f} steps/s), q={self.plant.q.tolist()}, "
+            f"{self.refused} commands refused"
+        )
+
+    # --- realtime ----------------------------------------------------------------------------
+
+    def _start_realtime(self) -> None:
+        self._thread = threading.Thread(target=self._realtime_loop, name="plant_rt", daemon=True)
+        self._thread.start()
+
+    def _torque_for(self, t_ns: int) -> np.ndarray:
+        """The held command, or zeros when none is fresher than ``command_timeout``."""
+        with self._lock:
+            held = self._held
+        if held is None or (t_ns - held[0]) > self.command_timeout * 1e9:
+            return np.zeros(self.n_joints)
+        return held[1]
+
+    def _realtime_loop(self) -> None:
+        """Integrate on absolute deadlines start + k h; catch up when late (see module doc)."""
+        lower_timer_slack()
+        h = self.period_ns
+        sys_now = self.get_clock().now().nanoseconds
+        epoch = -(-sys_now // h) * h + h  # next grid point after one period
+        mono0 = time.monotonic_ns() + (epoch - sys_now)
+        k = 0
+        try:
+            while not self._stop.is_set() and rclpy.ok():
+                self._publish_realtime(epoch + k * h)
+                due = mono0 + (k + 1) * h
+                delay = due - time.monotonic_ns()
+                if delay > 0:
+                    time.sleep(delay / 1e9)
+                k_now = max(k + 1, (time.monotonic_ns() - mono0) // h)
+                while k < k_now:
+                    tau = self._torque_for(epoch + k * h)
+                    self.effort = self.plant.advance(k * h, h, tau)
+                    k += 1
+                self.k = k
+                if self.n_steps and k >= self.n_steps:
+                    self._publish_realtime(epoch + k * h)
+                    self._finish()
+                    return
+        except Exception as exc:  # noqa: BLE001 - a dead loop must be reported, not silent
+            self.get_logger().error(f"realtime loop stopped: {exc}")
+            self.done = True
+
+    def _publish_realtime(self, t_ns: int) -> None:
+        self._js_pub.publish(
+            joint_state(t_ns, self.joint_names, self.plant.q, self.plant.dq, self.effort)
+        )
+
+    def stop(self) -> None:
+        """Stop the realtime loop thread (if any)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``plant`` executable (ros2/demos style; 0 on SIGINT)."""
+    rclpy.init(args=list(args) if args is not None else None)
+    node: PlantNode | None = None
+    code = 0
+    try:
+        node = PlantNode()
+        plant = node
+        spin_loop(plant, make_executor(), poll=plant.poll,
+                  done=lambda: plant.done and plant.exit_on_done, timeout=0.005)
+        if plant.done:
+            linger = time.monotonic() + 0.5  # let reliable writers deliver the last samples
+            spin_loop(plant, make_executor(), done=lambda: time.monotonic() > linger)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"plant: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,238 @@
+"""``recorder`` node: record topics' wire bytes into a rosbag2 MCAP bag (like ``ros2 bag record``).
+
+Parameters
+----------
+output : str
+    Bag directory (must not exist unless ``overwrite``); default ``rosbag2_<date>-<time>``.
+topics : string[]
+    Topics to record; empty records every discovered topic.
+exclude : string[]
+    Topics never recorded (default ``/rosout``, ``/parameter_events``).
+discovery_period : float
+    Graph polling period [s].
+flush_period : float
+    Period [s] at which the open chunk is closed and pushed to the OS (bounds the loss on a
+    SIGKILL).
+depth : int
+    Subscription history depth (keep_last).
+chunk_size : int
+    Uncompressed chunk size [bytes].
+overwrite : bool
+    Replace an existing bag directory at close.
+executor : str
+    ``events`` (default: EventsExecutor, about 5x less CPU per message; its callbacks get no
+    MessageInfo, so publish_time = log_time) or ``single`` (SingleThreadedExecutor; publish_time
+    = the publisher's source timestamp and the sequence number from MessageInfo, as rosbag2).
+use_sim_time : bool
+    Standard ROS parameter; with it log times follow ``/clock``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+
+from tvsmc_ros.bag.metadata import OfferedQos
+from tvsmc_ros.bag.schemas import SchemaError
+from tvsmc_ros.bag.writer import BagWriteError, BagWriter
+from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.nodes.common import EXECUTORS, run_node
+
+DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
+
+
+def offered_qos(profile: QoSProfile) -> OfferedQos:
+    """The rosbag2 record of one publisher's offered rclpy QoS profile."""
+    return OfferedQos(
+        history=HistoryPolicy(profile.history).name.lower(),
+        depth=int(profile.depth),
+        reliability=ReliabilityPolicy(profile.reliability).name.lower(),
+        durability=DurabilityPolicy(profile.durability).name.lower(),
+        deadline_ns=int(profile.deadline.nanoseconds),
+        lifespan_ns=int(profile.lifespan.nanoseconds),
+        liveliness=LivelinessPolicy(profile.liveliness).name.lower(),
+        liveliness_lease_duration_ns=int(profile.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def request_qos(publishers: Sequence[TopicEndpointInfo], depth: int) -> QoSProfile:
+    """A subscription QoS compatible with every offer (rosbag2's adapt_request_to_offers).
+
+    Reliable only when every publisher is reliable, transient_local only when every publisher
+    is; keep_last with a deep history either way.
+    """
+    profiles = [p.qos_profile for p in publishers]
+    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = bool(profiles) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def message_class(type_name: str) -> type:
+    """The Python message class of ``pkg/msg/Name``."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def selected(topic: str, include: Sequence[str], exclude: Sequence[str]) -> bool:
+    """Whether ``topic`` passes the include list (empty: all) and the exclude list."""
+    return topic not in exclude and (not include or topic in include)
+
+
+class Recorder(Node):
+    """Discovers topics, subscribes raw and writes every message into a :class:`BagWriter`."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        stamp = time.strftime("%Y_%m_%d-%H_%M_%S")
+        output = str(self.declare_parameter("output", f"rosbag2_{stamp}").value)
+        self._include = self._string_list("topics", [])
+        self._exclude = self._string_list("exclude", list(DEFAULT_EXCLUDE))
+        discovery = float(self.declare_parameter("discovery_period", 0.1).value)
+        flush = float(self.declare_parameter("flush_period", 1.0).value)
+        self._depth = int(self.declare_parameter("depth", 1000).value)
+        chunk_size = int(self.declare_parameter("chunk_size", 1024 * 1024).value)
+        overwrite = bool(self.declare_parameter("overwrite", False).value)
+        self.executor_kind = str(self.declare_parameter("executor", "events").value)
+        for name, value in (("discovery_period", discovery), ("flush_period", flush)):
+            if not value > 0.0:
+                raise ConfigError(name, value, "must be > 0")
+        if self._depth < 1:
+            raise ConfigError("depth", self._depth, "must be >= 1")
+        if self.executor_kind not in EXECUTORS:
+            raise ConfigError("executor", self.executor_kind, f"must be one of {EXECUTORS}")
+        if not output:
+            raise ConfigError("output", output, "must be a directory path")
+        try:
+            self._writer = BagWriter(output, overwrite=overwrite, chunk_size=chunk_size)
+        except BagWriteError as exc:
+            raise ConfigError("output", output, str(exc)) from exc
+        self._subs: dict[str, Any] = {}
+        self._skipped: set[str] = set()
+        self._clock = self.get_clock()
+        self._closed = False
+        self.create_timer(discovery, self._discover)
+        self.create_timer(flush, self._writer.flush)
+        which = ", ".join(self._include) if self._include else "all topics"
+        print(
+            f"recorder: recording {which} (excluding {', '.join(self._exclude) or 'none'}) "
+            f"to {self._writer.path}",
+            flush=True,
+        )
+        self._discover()
+
+    def _string_list(self, name: str, default: list[str]) -> list[str]:
+        if default:
+            value = self.declare_parameter(name, default).value
+        else:
+            value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY).value
+        items = [str(v) for v in (value or [])]
+        return [v for v in items if v]
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in self._skipped:
+                continue
+            if not selected(topic, self._include, self._exclude):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"skipping {topic}: several types {types}")
+                self._skipped.add(topic)
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            self._subscribe(topic, types[0], publishers)
+
+    def _subscribe(self, topic: str, type_name: str, pubs: list[TopicEndpointInfo]) -> None:
+        try:
+            cls = message_class(type_name)
+            thash = str(pubs[0].topic_type_hash) if pubs[0].topic_type_hash else None
+            self._writer.add_topic(
+                topic,
+                type_name,
+                [offered_qos(p.qos_profile) for p in pubs],
+                type_description_hash=thash,
+            )
+        except (SchemaError, ImportError, AttributeError, ValueError, BagWriteError) as exc:
+            self.get_logger().error(f"cannot record {topic} ({type_name}): {exc}")
+            self._skipped.add(topic)
+            return
+        qos = request_qos(pubs, self._depth)
+        self._subs[topic] = self.create_subscription(
+            cls, topic, self._callback(topic), qos, raw=True
+        )
+        self.get_logger().info(
+            f"subscribed to {topic} [{type_name}] {qos.reliability.name.lower()}/"
+            f"{qos.durability.name.lower()}"
+        )
+
+    def _callback(self, topic: str) -> Callable[..., None]:
+        write = self._writer.write
+        now = self._clock.now
+        if self.executor_kind == "events":
+
+            def on_raw(data: bytes) -> None:
+                write(topic, data, now().nanoseconds)
+
+            return on_raw
+
+        def on_raw_info(data: bytes, info: dict[str, Any]) -> None:
+            write(
+                topic,
+                data,
+                now().nanoseconds,
+                info.get("source_timestamp"),
+                info.get("publication_sequence_number") or 0,
+            )
+
+        return on_raw_info
+
+    @property
+    def subscribed_topics(self) -> tuple[str, ...]:
+        """Topics being recorded."""
+        return tuple(self._subs)
+
+    def close(self) -> None:
+        """Finish the bag (summary, metadata.yaml) and print the per-topic counts."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub in self._subs.values():
+            self.destroy_subscription(sub)
+        info = self._writer.close()
+        counts = ", ".join(f"{t.name}={t.message_count}" for t in info.topics) or "no topics"
+        print(
+            f"recorder: wrote {info.message_count} messages to {self._writer.path} ({counts})",
+            flush=True,
+        )
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``recorder`` executable."""
+    return run_node(Recorder, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

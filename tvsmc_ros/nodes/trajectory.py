@@ -1,0 +1,158 @@
+"""``trajectory`` node: reference preview windows on ``/reference`` (JointTrajectory).
+
+Each window holds ``preview_points`` points on the control grid k h: header.stamp = time of
+points[0], points[i].time_from_start = i h, positions/velocities/accelerations = q_d, q̇_d, q̈_d
+from :func:`tvsmc_ros.core.trajectories.make_reference`. QoS reliable + transient_local, depth
+1: a late joiner gets the current window.
+
+lockstep
+    The reference time is the plant's time (epoch 0), so points are ``sample(k h)`` exactly as
+    the offline simulator evaluates them. The first window (k = 0) is published at start; on
+    ``/clock`` the next window, starting at the clock's grid point, is published when the clock
+    passes the middle of the current one (or jumps backwards, e.g. a restarted plant).
+realtime
+    The reference starts at the node's start (epoch = the next multiple of h of ROS time); a
+    timer on the node clock publishes the next window when the clock passes the middle of the
+    current one; a new window starts two periods before "now" so a state in flight still finds
+    its grid point.
+
+Profile options are parameters ``<profile>.<option>`` (e.g. ``sinusoid.amplitude``); all are
+read-only at runtime.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory
+
+from tvsmc_ros.core.config import ConfigError, one_of, positive
+from tvsmc_ros.core.timebase import to_ns
+from tvsmc_ros.core.trajectories import PROFILES, make_reference
+from tvsmc_ros.nodes.common import REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop, time_to_ns
+from tvsmc_ros.nodes.messages import reference_window
+from tvsmc_ros.nodes.params import declare
+
+TIME_MODES = ("lockstep", "realtime")
+
+#: Options of each profile: name -> (default, description); parameters ``<profile>.<name>``.
+PROFILE_OPTIONS: dict[str, dict[str, tuple[Any, str]]] = {
+    "paper": {},
+    "hold": {"q": ([1.25, 1.25], "held position [rad]")},
+    "sinusoid": {
+        "offset": ([1.0, 1.0], "offset [rad]"),
+        "amplitude": ([0.5, 0.5], "amplitude [rad]"),
+        "frequency": ([0.25, 0.25], "frequency [Hz]"),
+        "phase": ([0.0, 0.0], "phase [rad]"),
+    },
+    "point_to_point": {
+        "start": ([1.0, 1.5], "start position [rad]"),
+        "goal": ([0.5, 2.0], "goal position [rad]"),
+        "t_start": (0.0, "start of the move [s]"),
+        "duration": (2.0, "length of the move [s]"),
+    },
+}
+
+
+class TrajectoryNode(Node):
+    """Publishes preview windows of the configured reference profile."""
+
+    def __init__(self) -> None:
+        super().__init__("trajectory")
+        self.profile = str(declare(self, "profile", "paper", f"one of {', '.join(PROFILES)}"))
+        one_of("profile", self.profile, PROFILES)
+        options: dict[str, dict[str, Any]] = {}
+        for prof, opts in PROFILE_OPTIONS.items():
+            options[prof] = {
+                name: declare(self, f"{prof}.{name}", default, desc)
+                for name, (default, desc) in opts.items()
+            }
+        self.reference = make_reference(self.profile, **options[self.profile])
+        self.period_ns = to_ns(positive("control_period", declare(
+            self, "control_period", 1e-3, "control period h [s]")))
+        self.points = int(declare(self, "preview_points", 200, "points per window [-]"))
+        if self.points < 2:
+            raise ConfigError("preview_points", self.points, "must be >= 2")
+        self.joint_names = [str(v) for v in declare(
+            self, "joint_names", ["joint1", "joint2"], "joint names, in order")]
+        if len(self.joint_names) != self.reference.n_joints:
+            raise ConfigError("joint_names", self.joint_names,
+                              f"must name the profile's {self.reference.n_joints} joints")
+        self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
+        one_of("time_mode", self.time_mode, TIME_MODES)
+        self.published = 0
+        self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_QOS)
+        self.window_k0 = 0
+        if self.time_mode == "lockstep":
+            self.epoch_ns = 0
+            self.create_subscription(Clock, "/clock", self._on_clock, STREAM_QOS)
+            self.publish_window(0)
+        else:
+            now = self.get_clock().now().nanoseconds
+            self.epoch_ns = -(-now // self.period_ns) * self.period_ns
+            self.publish_window(self.epoch_ns // self.period_ns)
+            check = max(self.points * self.period_ns / 1e9 / 10.0, 1e-3)
+            self.create_timer(check, self._on_timer)
+        self.get_logger().info(
+            f"profile {self.profile}: {self.points} points every {self.period_ns} ns, "
+            f"{self.time_mode}"
+        )
+
+    def publish_window(self, k0: int) -> None:
+        """Publish the window whose first point is grid sample ``k0``."""
+        h = self.period_ns
+        n = self.reference.n_joints
+        q = np.empty((self.points, n))
+        dq = np.empty((self.points, n))
+        ddq = np.empty((self.points, n))
+        for i in range(self.points):
+            t_ns = (k0 + i) * h
+            q[i], dq[i], ddq[i] = self.reference.sample((t_ns - self.epoch_ns) / 1e9)
+        self._pub.publish(reference_window(k0 * h, h, self.joint_names, q, dq, ddq))
+        self.window_k0 = k0
+        self.published += 1
+
+    def _due(self, t_ns: int) -> bool:
+        start = self.window_k0 * self.period_ns
+        return t_ns < start or t_ns >= start + (self.points // 2) * self.period_ns
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_ns = time_to_ns(msg.clock)
+        if self._due(t_ns):
+            self.publish_window(t_ns // self.period_ns)
+
+    def _on_timer(self) -> None:
+        t_ns = self.get_clock().now().nanoseconds
+        if self._due(t_ns):
+            k0 = max(t_ns // self.period_ns - 2, self.epoch_ns // self.period_ns)
+            self.publish_window(k0)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``trajectory`` executable (ros2/demos style; 0 on SIGINT)."""
+    rclpy.init(args=list(args) if args is not None else None)
+    node: TrajectoryNode | None = None
+    code = 0
+    try:
+        node = TrajectoryNode()
+        spin_loop(node, make_executor(), timeout=0.05)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"trajectory: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
