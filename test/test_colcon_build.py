@@ -23,7 +23,6 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "tvsmc_ros"
 EXECUTABLES = ("tvsmc", "plant", "trajectory", "controller", "recorder")
 NODES = ("plant", "trajectory", "controller", "recorder")
-ALIVE_WITHOUT_LOG_S = 2.0
 START_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 10.0
 
@@ -153,17 +152,20 @@ class _Output:
 
 
 def _wait_alive(proc: subprocess.Popen[str], out: _Output) -> str:
-    """'log' when the node printed a ROS log line, 'running' when it stayed up; else fail."""
+    """'log' once the node printed a ROS log line; 'running' if it is silent but still up at
+    the deadline; else fail. The log line is waited for (not just a fixed 2 s) because on a
+    busy machine importing numpy/numba alone can take longer, and a SIGINT during the imports
+    is no test of the node's shutdown."""
     start = time.monotonic()
     while time.monotonic() - start < START_TIMEOUT_S:
         if proc.poll() is not None:
             pytest.fail(f"node exited with {proc.returncode} during startup:\n{out.text()}")
         if any("[INFO]" in line for line in out.lines):
             return "log"
-        if time.monotonic() - start >= ALIVE_WITHOUT_LOG_S:
-            return "running"
         time.sleep(0.05)
-    pytest.fail(f"node not alive after {START_TIMEOUT_S} s:\n{out.text()}")
+    if proc.poll() is None:
+        return "running"
+    pytest.fail(f"node exited with {proc.returncode} during startup:\n{out.text()}")
 
 
 @pytest.mark.parametrize("node", NODES)

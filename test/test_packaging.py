@@ -216,3 +216,24 @@ def test_core_never_imports_ros() -> None:
         for hit in ros_imports(path.read_text(encoding="utf-8"), str(path))
     ]
     assert not offenders, "tvsmc_ros/core must stay ROS-free:\n" + "\n".join(offenders)
+
+
+def test_every_source_folder_is_an_installed_package(setup_kwargs: dict[str, Any]) -> None:
+    # find_packages silently skips a folder without __init__.py: its modules would be missing
+    # from every install, and only a run of the installed nodes would notice.
+    packages = set(setup_kwargs["packages"])
+    folders = {
+        p.parent.relative_to(REPO).as_posix().replace("/", ".")
+        for p in (REPO / "tvsmc_ros").rglob("*.py")
+    }
+    assert folders <= packages, f"not packaged (no __init__.py?): {sorted(folders - packages)}"
+
+
+def test_no_runtime_data_files_inside_the_package() -> None:
+    # setup.py installs no package_data: runtime data belongs in config/ (share/tvsmc_ros).
+    stray = [
+        p.relative_to(REPO).as_posix()
+        for p in (REPO / "tvsmc_ros").rglob("*")
+        if p.is_file() and p.suffix not in (".py", ".pyc") and "__pycache__" not in p.parts
+    ]
+    assert not stray, f"files setup.py would not install: {stray}"

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from core.toymodels import DecoupledMasses
 
 from tvsmc_ros.core import config as cfgmod

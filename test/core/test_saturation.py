@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS, saturate
@@ -22,6 +22,7 @@ def test_forms() -> None:
 
 @settings(max_examples=500, deadline=None)
 @given(huge, limits, st.sampled_from(BOUNDED))
+@example(1.0349438113231939e26, 15.0, "smooth")  # the unclamped formula gave 15 (1 + 2^-52)
 def test_never_exceeds_tau_max(tau: float, tau_max: float, form: str) -> None:
     out = saturate(tau, SATURATION_CODES[form], tau_max)
     assert math.isfinite(out)

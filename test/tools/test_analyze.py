@@ -64,7 +64,7 @@ def bags(exp, tmp_path_factory) -> dict[str, Path]:
     }
 
 
-def test_json_of_two_bags(exp, bags, tmp_path) -> None:
+def test_json_of_two_bags(exp, bags) -> None:
     res = _run(
         str(bags["good"]),
         str(bags["rosbags"]),
@@ -75,8 +75,6 @@ def test_json_of_two_bags(exp, bags, tmp_path) -> None:
         "--labels",
         "one",
         "two",
-        "--plots",
-        str(tmp_path / "p"),
     )
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
@@ -93,7 +91,8 @@ def test_json_of_two_bags(exp, bags, tmp_path) -> None:
     for b in doc["bags"]:
         assert b["metrics"] == expect
         assert b["window_manoeuvre_s"] == pytest.approx([0.05, 0.25])
-    assert len(doc["plots"]) == 13 and all(Path(p).is_file() for p in doc["plots"])
+        assert b["estimates"]["d0"] == pytest.approx([0.1 * 0.299] * 2)
+    assert doc["plots"] == []
 
 
 def test_table_output_states_window(bags) -> None:

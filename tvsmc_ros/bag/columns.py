@@ -21,11 +21,12 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans
+from tvsmc_ros.bag.reader import Bag, BagError, ByteViews, ChunkData, MessageSpans
 
 __all__ = [
     "JOINT_STATE",
@@ -253,21 +254,6 @@ def decode_message(msg_type: str, data: bytes, where: str = "message") -> Templa
     return c.done(decoder(c))
 
 
-def _take(buf: NDArray[np.uint8], idx: NDArray[np.int64], width: int) -> NDArray[np.uint8]:
-    """(N, width) bytes starting at each offset of ``idx`` (a gather, one copy)."""
-    view = np.lib.stride_tricks.as_strided(buf, (buf.size - width + 1, width), (1, 1))
-    return view[idx]
-
-
-def _matching(t: Template, buf: NDArray[np.uint8], starts: NDArray[np.int64]) -> NDArray[np.bool_]:
-    """Rows whose structure bytes equal those of the first row (the template's message)."""
-    ok = np.ones(starts.size, dtype=bool)
-    for a, b in _merge(t.struct):
-        block = _take(buf, starts + a, b - a)
-        ok &= np.all(block == block[0], axis=1)
-    return ok
-
-
 def _merge(ranges: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
     out: list[tuple[int, int]] = []
     for a, b in sorted(r for r in ranges if r[1] > r[0]):
@@ -278,31 +264,57 @@ def _merge(ranges: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
     return out
 
 
-def _extract(t: Template, buf: NDArray[np.uint8], starts: NDArray[np.int64]) -> Arrays:
-    e = "<" if t.little else ">"
-    out: Arrays = {}
-    for name, (off, code) in t.ints.items():
-        out[name] = _take(buf, starts + off, 4).view(e + code)[:, 0].astype(np.int64)
-    for name, (off, n) in t.floats.items():
-        if n:
-            out[name] = _take(buf, starts + off, 8 * n).view(e + "f8")
-        else:
-            out[name] = np.empty((starts.size, 0))
-    for name, (off, width) in t.digits.items():
-        d = _take(buf, starts + off, width).astype(np.int64) - 48
-        out[name] = d @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
-    return out
+def _words(ranges: Sequence[tuple[int, int]]) -> dict[str, NDArray[np.int64]]:
+    """Cover byte ranges exactly with 8/4/2/1-byte words: word code -> offsets."""
+    out: dict[str, list[int]] = {"<u8": [], "<u4": [], "<u2": [], "u1": []}
+    for a, b in _merge(ranges):
+        pos = a
+        for size, code in ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1")):
+            while b - pos >= size:
+                out[code].append(pos)
+                pos += size
+    return {k: np.asarray(v, dtype=np.int64) for k, v in out.items() if v}
 
 
-def _digits_ok(t: Template, buf: NDArray[np.uint8], starts: NDArray[np.int64]) -> NDArray[np.bool_]:
+def _matching(t: Template, views: ByteViews, starts: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Rows whose structure bytes equal the first row's (the template's message)."""
     ok = np.ones(starts.size, dtype=bool)
+    for code, offs in _words(t.struct).items():
+        block = views.gather(code, starts, offs)
+        ok &= np.all(block == block[0], axis=1)
     for off, width in t.digits.values():
-        d = _take(buf, starts + off, width)
+        d = views.gather("u1", starts, off + np.arange(width))
         ok &= np.all((d >= 48) & (d <= 57), axis=1)
     return ok
 
 
-Sink = Callable[[Meta, Arrays, NDArray[np.int64]], None]
+def _extract(
+    t: Template,
+    views: ByteViews,
+    starts: NDArray[np.int64],
+    select: dict[str, NDArray[np.intp]] | None,
+) -> Arrays:
+    e = "<" if t.little else ">"
+    out: Arrays = {}
+    for name, (off, code) in t.ints.items():
+        out[name] = views.gather(e + code, starts, np.array([off]))[:, 0].astype(np.int64)
+    for name, (off, n) in t.floats.items():
+        idx = np.arange(n) if select is None or name not in select else select[name]
+        out[name] = views.gather(e + "f8", starts, off + 8 * idx).astype(np.float64, copy=False)
+    for name, (off, width) in t.digits.items():
+        d = views.gather("u1", starts, off + np.arange(width)).astype(np.int64) - 48
+        out[name] = d @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
+    return out
+
+
+class Sink(Protocol):
+    """Receives decoded rows of one layout: structure, value arrays, log times [ns]."""
+
+    def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None: ...
+
+    def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
+        """Element indices of float fields to decode (None: all), from the structure."""
+        ...
 
 
 def decode_spans(
@@ -311,8 +323,9 @@ def decode_spans(
     """Decode one topic's messages of a chunk column-wise; hand each layout's rows to ``sink``.
 
     ``sink(meta, arrays, log_time)`` receives the structure, the value arrays (one row per
-    message) and the messages' log times [ns]; rows keep the spans' order within one call.
+    message; float fields narrowed by ``sink.select(meta)``) and the messages' log times [ns].
     """
+    views = ByteViews(buf)
     for length in np.unique(spans.length):
         sel = np.flatnonzero(spans.length == length)
         starts = spans.start[sel]
@@ -322,13 +335,21 @@ def decode_spans(
                 break
             a = int(starts[0])
             t = decode_message(msg_type, buf[a : a + int(length)].tobytes(), where)
-            ok = _matching(t, buf, starts) & _digits_ok(t, buf, starts)
+            ok = _matching(t, views, starts)
             ok[0] = True
-            sink(t.meta, _extract(t, buf, starts[ok]), log_t[ok])
+            if ok.all():
+                sink(t.meta, _extract(t, views, starts, sink.select(t.meta)), log_t)
+                starts, log_t = starts[:0], log_t[:0]
+                break
+            sink(t.meta, _extract(t, views, starts[ok], sink.select(t.meta)), log_t[ok])
             starts, log_t = starts[~ok], log_t[~ok]
         for a, lt in zip(starts.tolist(), log_t.tolist(), strict=True):
             t = decode_message(msg_type, buf[a : a + int(length)].tobytes(), where)
-            sink(t.meta, t.values, np.array([lt], dtype=np.int64))
+            select = sink.select(t.meta)
+            values = dict(t.values)
+            for name, idx in (select or {}).items():
+                values[name] = values[name][:, idx]
+            sink(t.meta, values, np.array([lt], dtype=np.int64))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -393,6 +414,10 @@ class _JointStateSink:
         self.names: tuple[str, ...] | None = None
         self.rows = _Rows()
 
+    def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
+        """Decode every float field."""
+        return None
+
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
         names, counts = meta
         assert isinstance(names, tuple) and isinstance(counts, tuple)
@@ -453,6 +478,13 @@ class _MultiArraySink:
         self.n_data: object = None
         self.rows = _Rows()
 
+    def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
+        """The ``data`` elements that ``keep`` asks for, from the layout labels."""
+        dims, n_data = meta
+        assert isinstance(dims, tuple) and isinstance(n_data, int)
+        sel = self.keep(tuple(d[0] for d in dims if not d[3]))
+        return None if sel is None else {"data": np.arange(n_data)[sel]}
+
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
         dims, n_data = meta
         assert isinstance(dims, tuple)
@@ -470,9 +502,7 @@ class _MultiArraySink:
             stamp = log_time
         else:
             stamp = arrays[f"label{stamp_i}.sec"] * NS + arrays[f"label{stamp_i}.nsec"]
-        data = arrays["data"]
-        sel = self.keep(labels)
-        self.rows.add(stamp=stamp, log=log_time, data=data if sel is None else data[:, sel])
+        self.rows.add(stamp=stamp, log=log_time, data=arrays["data"])
 
     def finish(self) -> MultiArrayColumns:
         labels, sizes = self.layout or ((), ())
@@ -520,6 +550,10 @@ class _TrajectorySink:
         self.pending: list[tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]] = []
         self.kept = _Rows()
         self.windows: list[NDArray[np.int64]] = []
+
+    def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
+        """Decode every float field."""
+        return None
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
         names, shape = meta
@@ -598,6 +632,10 @@ class ClockColumns:
 class _ClockSink:
     def __init__(self, topic: str) -> None:
         self.rows = _Rows()
+
+    def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
+        """Decode every float field."""
+        return None
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
         self.rows.add(stamp=_stamp_ns(arrays), log=log_time)

@@ -31,6 +31,7 @@ __all__ = [
     "Bag",
     "BagError",
     "ChunkData",
+    "ByteViews",
     "MessageSpans",
     "RawMessage",
     "TopicInfo",
@@ -363,11 +364,40 @@ def _wanted_ids(mf: _McapFile, topics: frozenset[str] | None) -> set[int]:
     return {cid for cid, ch in mf.channels.items() if topics is None or ch.topic in topics}
 
 
-def _gather_u(buf: NDArray[np.uint8], idx: NDArray[np.int64], dtype: str) -> NDArray[np.int64]:
-    """Little-endian unsigned integers of ``dtype`` size read at byte offsets ``idx``."""
-    width = np.dtype(dtype).itemsize
-    view = np.lib.stride_tricks.as_strided(buf, (buf.size - width + 1, width), (1, 1))
-    return np.ascontiguousarray(view[idx]).view(dtype)[:, 0].astype(np.int64)
+class ByteViews:
+    """Typed views of a byte buffer at *every* byte offset (unaligned, stride 1 byte).
+
+    ``gather(code, starts, offsets)`` reads the values of dtype ``code`` (e.g. ``"<u8"``,
+    ``">f8"``, ``"u1"``) at byte ``starts[i] + offsets[j]`` into an (N, M) array with one fancy
+    index, the fast path of the column decoders.
+    """
+
+    def __init__(self, buf: NDArray[np.uint8]) -> None:
+        self.buf = buf
+        self._views: dict[str, NDArray] = {}
+
+    def typed(self, code: str) -> NDArray:
+        """The stride-1 view of dtype ``code``."""
+        view = self._views.get(code)
+        if view is None:
+            dt = np.dtype(code)
+            n = max(self.buf.size - dt.itemsize + 1, 0)
+            view = np.ndarray((n,), dtype=dt, buffer=self.buf, offset=0, strides=(1,))
+            self._views[code] = view
+        return view
+
+    def gather(self, code: str, starts: NDArray[np.int64], offsets: NDArray[np.int64]) -> NDArray:
+        """Values of dtype ``code`` at ``starts[:, None] + offsets[None, :]`` -> (N, M)."""
+        return self.typed(code)[starts[:, None] + offsets[None, :]]
+
+    def at(self, code: str, idx: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Integers of dtype ``code`` at byte offsets ``idx`` -> (N,) int64."""
+        return self.typed(code)[idx].astype(np.int64)
+
+
+def _sorted(s: MessageSpans) -> MessageSpans:
+    order = np.argsort(s.log_time, kind="stable")
+    return MessageSpans(s.start[order], s.length[order], s.log_time[order], s.publish_time[order])
 
 
 class Bag:
@@ -485,19 +515,20 @@ class Bag:
                 return None
             if not np.all(buf[off] == _OP_MESSAGE):
                 return None
-            rec_len = _gather_u(buf, off + 1, "<u8")
+            views = ByteViews(buf)
+            rec_len = views.at("<u8", off + 1)
             if np.any(rec_len < _MSG_HEADER) or np.any(off + 9 + rec_len > buf.size):
                 return None
-            if not np.all(_gather_u(buf, off + 9, "<u2") == cid):
+            if not np.all(views.at("<u2", off + 9) == cid):
                 return None
-            log_t = _gather_u(buf, off + 15, "<u8")
-            order = np.argsort(log_t, kind="stable")
-            out[cid] = MessageSpans(
-                start=(off + 9 + _MSG_HEADER)[order],
-                length=(rec_len - _MSG_HEADER)[order],
-                log_time=log_t[order],
-                publish_time=_gather_u(buf, off + 23, "<u8")[order],
+            log_t = views.at("<u8", off + 15)
+            spans = MessageSpans(
+                start=off + 9 + _MSG_HEADER,
+                length=rec_len - _MSG_HEADER,
+                log_time=log_t,
+                publish_time=views.at("<u8", off + 23),
             )
+            out[cid] = spans if np.all(np.diff(log_t) >= 0) else _sorted(spans)
         return out
 
     def _spans_by_walk(

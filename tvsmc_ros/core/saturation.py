@@ -1,7 +1,9 @@
 """Actuator saturation Γ(τ), element-wise, τ and τmax in N m (Remark 12).
 
-- ``smooth`` (the paper's): Γ = τmax τ / (|τ| + τmax); |Γ| < τmax mathematically, and
-  |Γ| <= τmax in floating point (it rounds to τmax once |τ| > ~1e17 τmax);
+- ``smooth`` (the paper's): Γ = τmax τ / (|τ| + τmax); |Γ| < τmax mathematically; in
+  floating point it rounds to τmax once |τ| > ~1e16 τmax, and can round one ulp above it,
+  so the result is clamped to [-τmax, τmax] (and |τ| > 1e300, where τmax τ overflows, gives
+  ±τmax directly);
 - ``tanh``: Γ = τmax tanh(τ / τmax) (Rahimi et al., cited by the paper);
 - ``clip``: Γ = clip(τ, -τmax, τmax) (the sign saturation the paper calls non-smooth);
 - ``none``: Γ = τ.
@@ -42,7 +44,10 @@ def saturate(tau: float, code: int, tau_max: float) -> float:
             # the exact value rounds to ±τmax there anyway. Below 1e300 the printed formula
             # is used unchanged (bit-identical to earlier versions).
             return math.copysign(tau_max, tau)
-        return tau_max * tau / (abs(tau) + tau_max)
+        out = tau_max * tau / (abs(tau) + tau_max)
+        # for |τ| >> τmax the two roundings can give τmax (1 + 2^-52): clamp that ulp away
+        # (a no-op everywhere else, so results below the limit are unchanged)
+        return min(max(out, -tau_max), tau_max)
     if code == 1:
         return tau_max * math.tanh(tau / tau_max)
     if code == 2:

@@ -20,6 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
 
 __all__ = [
+    "CLOCK_QOS",
     "EXECUTORS",
     "REFERENCE_QOS",
     "STREAM_QOS",
@@ -38,6 +39,17 @@ REFERENCE_QOS = QoSProfile(
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: /clock: best effort, depth 1, like rclcpp::ClockQoS and rclpy's TimeSource subscription. A
+#: reliable /clock costs the lockstep loop about 2x in round trips (bench: a reliable extra
+#: message to a third process per step); a lost /clock is harmless (the next one supersedes it,
+#: and no computation uses the clock: samples carry their stamps).
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
 )
 
 #: /joint_states, commands, diagnostics: reliable, volatile, room for short bursts.

@@ -57,11 +57,11 @@ from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.nodes.common import REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop
 from tvsmc_ros.nodes.messages import (
+    CommandCodec,
     MessageError,
     ReferenceWindow,
-    command,
-    diagnostics,
-    read_joint_state,
+    StateCodec,
+    diagnostics_bytes,
 )
 from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config, values_of
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
@@ -113,7 +113,7 @@ class ControllerNode(Node):
         self._rearm = False
         self.rejected = 0
         self.answered = 0
-        self._last: tuple[int, Float64MultiArray] | None = None
+        self._last: tuple[int, bytes] | None = None
         self._ref_at = -1.0
         self.refs = ReferenceBuffer(0)
         self._epoch_ns: int | None = None
@@ -123,7 +123,10 @@ class ControllerNode(Node):
             Float64MultiArray, "/effort_controller/commands", STREAM_QOS)
         self._diag_pub = self.create_publisher(Float64MultiArray, "/tvsmc/diagnostics", STREAM_QOS)
         self.create_subscription(JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS)
-        self.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS)
+        self._states = StateCodec(self.joint_names)
+        self._commands = CommandCodec(self.model.n_joints)
+        self.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS,
+                                 raw=True)
         self.create_service(Trigger, "~/rearm", self._on_rearm)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accept)
@@ -213,9 +216,9 @@ class ControllerNode(Node):
         self.refs.add(window)
         self._ref_at = time.monotonic()
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, data: bytes) -> None:
         try:
-            state = read_joint_state(msg, self.joint_names)
+            state = self._states.decode(data)
         except MessageError as exc:
             self._reject(f"joint state: {exc}")
             return
@@ -244,7 +247,7 @@ class ControllerNode(Node):
         except (ValueError, FloatingPointError) as exc:
             self._reject(f"law refused the step: {exc}")
             return
-        cmd = command(state.t_ns, out.tau_cmd)
+        cmd = self._commands.encode(state.t_ns, out.tau_cmd)
         self._cmd_pub.publish(cmd)
         self._last = (state.t_ns, cmd)
         self.answered += 1
@@ -257,7 +260,7 @@ class ControllerNode(Node):
             "rejected_inputs": float(self.rejected),
             "safe_hold": float(self._hold is not None),
         }
-        self._diag_pub.publish(diagnostics(state.t_ns, self.mode, self.joint_names, rows))
+        self._diag_pub.publish(diagnostics_bytes(state.t_ns, self.mode, self.joint_names, rows))
 
 
     def _reference(self, q: np.ndarray, t_ns: int, realtime: bool) -> ReferenceSample | None:

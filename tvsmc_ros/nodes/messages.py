@@ -7,6 +7,10 @@
 
 Readers validate: a wrong length, a non-finite value or a missing stamp label raises
 :class:`MessageError` with the reason, so a malformed message never reaches an actuator.
+
+The hot path (1 kHz) uses :class:`StateCodec`, :class:`CommandCodec`, :func:`clock_bytes` and
+:func:`diagnostics_bytes`: the same messages as serialized bytes (:mod:`tvsmc_ros.nodes.cdr`),
+for ``raw=True`` subscriptions and byte publishing; they apply the same validation.
 """
 
 from __future__ import annotations
@@ -22,7 +26,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from tvsmc_ros.core.timebase import format_stamp_label, parse_stamp_label
+from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
+from tvsmc_ros.nodes import cdr
 from tvsmc_ros.nodes.common import ns_to_time, time_to_ns
 
 FloatArray = NDArray[np.float64]
@@ -240,3 +245,99 @@ class ReferenceWindow:
         """Index of the latest point strictly before ``t_ns``, else None."""
         i = int(np.searchsorted(self.offsets_ns, t_ns - self.t0_ns)) - 1
         return i if i >= 0 else None
+
+
+# --- serialized hot path ------------------------------------------------------------------------
+
+
+def _check(name: str, values: FloatArray, n: int) -> FloatArray:
+    if values.shape != (n,):
+        raise MessageError(f"{name} has {values.size} values, expected {n}")
+    if not np.isfinite(values).all():
+        raise MessageError(f"{name} contains NaN or inf")
+    return values
+
+
+class StateCodec:
+    """JointState bytes <-> :class:`StateSample` for fixed joint ``names``."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = list(names)
+        self.n = len(self.names)
+        self._fixed = cdr.FixedJointState(self.names)
+
+    def encode(self, t_ns: int, q: FloatArray, dq: FloatArray, effort: FloatArray) -> bytes:
+        """Bytes of the JointState at ``t_ns`` [ns]."""
+        sec, nsec = split_ns(t_ns)
+        return self._fixed.encode(sec, nsec, q, dq, effort)
+
+    def decode(self, data: bytes) -> StateSample:
+        """Validated sample of JointState bytes (any valid layout); MessageError otherwise."""
+        fast = self._fixed.decode(data)
+        n = self.n
+        try:
+            if fast is not None:
+                sec, nsec, q, dq, effort = fast
+            else:
+                (sec, nsec), names, q, dq, effort = cdr.decode_joint_state(data)
+                if names != self.names:
+                    raise MessageError(f"joint names {names} differ from {self.names}")
+                if effort.size == 0:
+                    effort = np.zeros(n)
+        except (cdr.CdrError, UnicodeDecodeError) as exc:
+            raise MessageError(f"malformed JointState: {exc}") from None
+        return StateSample(join_ns(sec, nsec), _check("position", q, n),
+                           _check("velocity", dq, n), _check("effort", effort, n))
+
+
+class CommandCodec:
+    """Command bytes (Float64MultiArray with the ``stamp=`` label) <-> (t_ns, τ)."""
+
+    def __init__(self, n_joints: int) -> None:
+        self.n = n_joints
+        self._fixed = cdr.FixedCommand(n_joints)
+
+    def encode(self, t_ns: int, tau: FloatArray) -> bytes:
+        """Bytes of the command ``tau`` [N m] answering the sample ``t_ns`` [ns]."""
+        return self._fixed.encode(format_stamp_label(t_ns), tau)
+
+    def decode(self, data: bytes) -> tuple[int, FloatArray]:
+        """(stamp [ns], τ [N m]); MessageError when malformed (no label, length, NaN/inf)."""
+        fast = self._fixed.decode(data)
+        try:
+            if fast is not None:
+                labels, tau = [fast[0]], fast[1]
+            else:
+                dims, tau = cdr.decode_multiarray(data)
+                labels = [d[0] for d in dims[1:]]
+        except (cdr.CdrError, UnicodeDecodeError) as exc:
+            raise MessageError(f"malformed command: {exc}") from None
+        for label in labels:
+            t_ns = parse_stamp_label(label)
+            if t_ns is not None:
+                return t_ns, _check("command data", tau, self.n)
+        raise MessageError("command carries no 'stamp=<sec>.<nanosec>' layout label")
+
+
+def clock_bytes(t_ns: int) -> bytes:
+    """rosgraph_msgs/Clock bytes of ``t_ns`` [ns]."""
+    return cdr.encode_clock(*split_ns(t_ns))
+
+
+def diagnostics_bytes(
+    t_ns: int, mode: str, joints: Sequence[str], rows: dict[str, FloatArray | float]
+) -> bytes:
+    """Bytes of :func:`diagnostics` (same layout)."""
+    n = len(joints)
+    names = list(rows)
+    data = np.empty((len(names), n))
+    for i, name in enumerate(names):
+        data[i] = rows[name]
+    f = len(names)
+    dims = [
+        ("fields=" + ",".join(names), f, f * n),
+        ("joints=" + ",".join(joints), n, n),
+        (format_stamp_label(t_ns), 1, 1),
+        (f"controller={mode}", 1, 1),
+    ]
+    return cdr.encode_multiarray(dims, data.ravel())

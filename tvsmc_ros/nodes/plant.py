@@ -48,8 +48,8 @@ from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import to_ns
-from tvsmc_ros.nodes.common import STREAM_QOS, make_executor, ns_to_time, spin_loop
-from tvsmc_ros.nodes.messages import MessageError, joint_state, read_command
+from tvsmc_ros.nodes.common import CLOCK_QOS, STREAM_QOS, make_executor, spin_loop
+from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare
 
 TIME_MODES = ("lockstep", "realtime")
@@ -72,12 +72,15 @@ class PlantNode(Node):
         super().__init__("plant")
         self._read_parameters()
         self._clock_pub = (
-            self.create_publisher(Clock, "/clock", STREAM_QOS) if self.lockstep else None
+            self.create_publisher(Clock, "/clock", CLOCK_QOS) if self.lockstep else None
         )
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_QOS)
         self._cmd_sub = self.create_subscription(
-            Float64MultiArray, "/effort_controller/commands", self._on_command, STREAM_QOS
+            Float64MultiArray, "/effort_controller/commands", self._on_command, STREAM_QOS,
+            raw=True,
         )
+        self._states = StateCodec(self.joint_names)
+        self._commands = CommandCodec(self.n_joints)
         self.k = 0
         self.effort = np.zeros(self.n_joints)
         self.started = False
@@ -161,10 +164,8 @@ class PlantNode(Node):
 
     def _publish_sample(self, t_ns: int) -> None:
         if self._clock_pub is not None:
-            self._clock_pub.publish(Clock(clock=ns_to_time(t_ns)))
-        self._js_pub.publish(
-            joint_state(t_ns, self.joint_names, self.plant.q, self.plant.dq, self.effort)
-        )
+            self._clock_pub.publish(clock_bytes(t_ns))
+        self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
         self._sent_at = time.monotonic()
 
     # --- lockstep ----------------------------------------------------------------------------
@@ -195,9 +196,9 @@ class PlantNode(Node):
             f"command refused ({self.refused} so far): {reason}", throttle_duration_sec=_WARN_PERIOD
         )
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            t_ns, tau = read_command(msg, self.n_joints)
+            t_ns, tau = self._commands.decode(data)
         except MessageError as exc:
             self._refuse(str(exc))
             return
@@ -270,9 +271,7 @@ class PlantNode(Node):
             self.done = True
 
     def _publish_realtime(self, t_ns: int) -> None:
-        self._js_pub.publish(
-            joint_state(t_ns, self.joint_names, self.plant.q, self.plant.dq, self.effort)
-        )
+        self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
 
     def stop(self) -> None:
         """Stop the realtime loop thread (if any)."""

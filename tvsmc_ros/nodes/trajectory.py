@@ -35,7 +35,13 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.core.trajectories import PROFILES, make_reference
-from tvsmc_ros.nodes.common import REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop, time_to_ns
+from tvsmc_ros.nodes.common import (
+    CLOCK_QOS,
+    REFERENCE_QOS,
+    make_executor,
+    spin_loop,
+    time_to_ns,
+)
 from tvsmc_ros.nodes.messages import reference_window
 from tvsmc_ros.nodes.params import declare
 
@@ -91,7 +97,7 @@ class TrajectoryNode(Node):
         self.window_k0 = 0
         if self.time_mode == "lockstep":
             self.epoch_ns = 0
-            self.create_subscription(Clock, "/clock", self._on_clock, STREAM_QOS)
+            self.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
             self.publish_window(0)
         else:
             now = self.get_clock().now().nanoseconds

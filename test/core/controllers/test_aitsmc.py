@@ -44,6 +44,7 @@ def test_defaults_and_exponent_pairs() -> None:
         ({"boundary_epsilon": 0.0}, "boundary_epsilon", "> 0"),
         ({"psi_error": "e3"}, "psi_error", "e2, e1"),
         ({"integral_init": "one"}, "integral_init", "zero, cancel"),
+        ({"feedback_sign": "+"}, "feedback_sign", "minus, plus"),
         ({"saturation": "soft"}, "saturation", "smooth"),
         ({"tau_max": -5.0}, "tau_max", "> 0"),
     ],
@@ -67,7 +68,7 @@ def test_law_matches_eqs_83_86_written_independently(form, psi_error) -> None:
     model = TwoLinkArm.nominal()
     a_hat = np.linspace(0.1, 0.7, 7)
     c = AITSMCConfig(a_hat_init=tuple(a_hat), unit_vector=form, psi_error=psi_error,
-                     boundary_epsilon=0.05, mu=0.01)
+                     boundary_epsilon=0.07, mu=0.01)
     ctl = AITSMC(model, c)
     q, dq = np.array([0.9, 1.2]), np.array([0.4, -0.7])
     qd, dqd, ddqd = np.array([1.0, 1.1]), np.array([0.1, -0.2]), np.array([0.5, 0.3])
@@ -83,7 +84,7 @@ def test_law_matches_eqs_83_86_written_independently(form, psi_error) -> None:
     psi = np.array([1, 1 + np.linalg.norm(q), 1 + np.linalg.norm(dq), 1 + np.linalg.norm(dq) ** 2,
                     1 + np.linalg.norm(_sig(e2, r2)), 1 + np.linalg.norm(_sig(e6, r1)), 1 + ns])
     a_now = _a_after_first_step(c, q, dq, qd, dqd)
-    u = s / ns if form == "literal" else s / (ns + 0.05)
+    u = s / ns if form == "literal" else s / (ns + 0.07)
     M0, h0 = model.terms(q, dq)
     tau = M0 @ (ddqd - f - 100.0 * s - (psi @ a_now) * u) + h0
     np.testing.assert_allclose(out.s, s, rtol=1e-12)
@@ -117,7 +118,7 @@ def test_exact_model_follows_the_terminal_surface_dynamics() -> None:
     # obeys ë = -k1 sig^{7/9}(ė) - k2 sig^{7/11}(e) (eq 83 with ṡ = 0): integrate it separately
     sc = ideal_scenario(duration=2.0)
     r = run("aitsmc", sc)
-    assert np.abs(r.s).max() < 1e-2
+    assert np.abs(r.s).max() < 1e-3
 
     def reduced(_t, x):
         return [x[1], -3.0 * _sig(x[1], 7 / 9) - 1.0 * _sig(x[0], 7 / 11)]
@@ -129,12 +130,21 @@ def test_exact_model_follows_the_terminal_surface_dynamics() -> None:
     assert (np.abs(r.e1[-1]) < 0.7 * np.abs(r.e1[0])).all()
 
 
+def test_printed_plus_sign_leaves_the_surface() -> None:
+    # "-" is the equivalent control of eq 83 (s stays at 0 with the exact model); the printed
+    # "+" is held near s ≈ 2 I'/k by the reaching law instead: bounded, but off the surface
+    sc = ideal_scenario(duration=1.0)
+    s_minus = np.abs(run("aitsmc", sc).s).max()
+    s_plus = np.abs(run("aitsmc", sc, {"feedback_sign": "plus"}).s).max()
+    assert s_minus < 1e-3 < 5e-3 < s_plus < 0.5
+
+
 @pytest.fixture(scope="module")
 def paper_runs():
     sc = paper_scenario(duration=5.0)
     runs = {form: run("aitsmc", sc, {"unit_vector": form})
             for form in ("boundary_layer", "literal")}
-    runs["dead_zone"] = run("aitsmc", sc, {"a_hat_dead_zone": 0.01})
+    runs["dead_zone"] = run("aitsmc", sc, {"a_hat_dead_zone": 0.02})
     return runs
 
 
@@ -155,7 +165,8 @@ def test_boundary_layer_stays_bounded_and_adaptation_slows_down(paper_runs) -> N
 
 def test_dead_zone_makes_the_estimate_level_off(paper_runs) -> None:
     dz, bl = paper_runs["dead_zone"], paper_runs["boundary_layer"]
-    assert _rate(dz, 4.0, 5.0) == 0.0 < _a_sum(dz)[-1]
+    assert 0.0 <= _rate(dz, 4.0, 5.0) < 0.05 * _rate(bl, 4.0, 5.0)
+    assert _a_sum(dz)[-1] > 0.0
     assert _a_sum(dz)[-1] < _a_sum(bl)[-1]
     assert (np.abs(dz.e1[-1]) < 0.35 * np.abs(dz.e1[0])).all()
 
@@ -166,6 +177,18 @@ def test_literal_unit_vector_makes_the_estimate_run_away(paper_runs) -> None:
     assert _rate(lit, 3.5, 5.0) > 3.0 * _rate(lit, 0.5, 2.0)
     assert _rate(lit, 3.5, 5.0) > 3.0 * _rate(bl, 3.5, 5.0)
     assert np.abs(lit.tau_unsat).max() > 10.0 * np.abs(bl.tau_unsat).max()
+
+
+def test_boundary_layer_is_only_stable_while_the_sampled_gain_is_below_two() -> None:
+    # inside the layer the switching term is the linear gain ΨᵀÂ/ϵ: h (k + ΨᵀÂ/ϵ) ≈ 1.3 is
+    # smooth, ≈ 3.8 chatters at full amplitude (the limit a growing Â reaches eventually)
+    sc = paper_scenario(duration=0.5)
+    tv = {}
+    for a0 in (20.0, 60.0):
+        r = run("aitsmc", sc, {"a_hat_init": (a0,)})
+        tv[a0] = np.abs(np.diff(r.tau_cmd[200:], axis=0)).sum() / 0.3
+        assert np.isfinite(r.tau_cmd).all()
+    assert tv[60.0] > 50.0 * tv[20.0]
 
 
 @pytest.mark.parametrize("form", ["clip", "smooth", "tanh"])

@@ -16,11 +16,19 @@ Choices (each a named option, reasons in docs/COMPARISON.md):
   singularity) and is accepted, but it is not terminal: near zero it is weaker than linear and
   the convergence is only asymptotic. A pair with 2α - β <= 0 would make the e1 exponent
   infinite or negative (singular at e1 = 0); no choice of this option can produce one.
-- Sign of the feedback term in τ1: printed "+"; it must be "-" (ṡ = 0 gives ė2 = -(...)),
-  otherwise the surface dynamics are unstable (NOTES.md). Not an option: "+" diverges.
+- ``feedback_sign``: the term M0 (k1 sig(e2) + k2 sig(e1)) of τ1 prints with "+". The
+  equivalent control of eq 83 (ṡ = 0 gives ė2 = -(k1 sig(e2) + k2 sig(e1))) needs "-"
+  (``minus``, default, NOTES.md): then s stays at 0 with the exact model. With ``plus`` (as
+  printed) the loop does not diverge on the paper scenario (the reaching law k s holds s near
+  2 I'/k), but s no longer stays on 0 and the difference feeds Â.
 - ``unit_vector``: with the literal s/‖s‖ the switching term has full amplitude ΨᵀÂ for any
   s ≠ 0; a sampled loop never reaches s = 0 exactly, so χ(s) > 0 at every sample and Â grows
   without bound (test_aitsmc shows it). ``boundary_layer`` (default) uses s/(‖s‖ + ϵ).
+- ``boundary_epsilon`` ϵ (not in the paper): inside the layer the switching term is a linear
+  gain ΨᵀÂ/ϵ, so the sampled loop (period h) needs roughly h (k + ΨᵀÂ/ϵ) < 2; beyond that it
+  chatters at full amplitude like the literal form. Since Â keeps growing (``mu``, below) a small
+  ϵ only postpones that point: with ϵ = 0.05 the paper scenario crosses it after about 20 s,
+  with the default ϵ = 0.2 (ΨᵀÂ up to about 380 rad/s^2 at 1 kHz) after well over 30 s.
 - ``mu``: not given by the paper (it requires μ > 0). χ >= μ at every sample with s ≠ 0, so
   μ > 0 adds a constant drift Γ Ψ μ to Â that never stops. Default μ = 1e-3 rad/s keeps that
   drift small (|Ψ|·0.1/s for Γ = 100); μ = 0 is accepted to study the drift-free law.
@@ -74,6 +82,7 @@ from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS
 #: (α, β) of each ``exponent_pair`` choice.
 EXPONENT_PAIRS: dict[str, tuple[int, int]] = {"swapped": (9, 7), "printed": (7, 9)}
 PSI_ERRORS = ("e2", "e1")
+FEEDBACK_SIGNS = {"minus": -1.0, "plus": 1.0}
 INTEGRAL_INITS = ("zero", "cancel")
 N_PSI = 7
 
@@ -104,9 +113,11 @@ class AITSMCConfig(MappingConfig):
     unit_vector : str
         ``boundary_layer`` (default) s/(‖s‖ + ϵ) or ``literal`` s/‖s‖.
     boundary_epsilon : float
-        ϵ of the boundary layer [rad/s] (default 0.05).
+        ϵ of the boundary layer [rad/s] (default 0.2; see the module docstring).
     psi_error : str
         Error in Ψ's 6th entry: ``e2`` (printed, default) or ``e1``.
+    feedback_sign : str
+        Sign of the feedback term of τ1: ``minus`` (default) or ``plus`` (printed).
     integral_init : str
         ``zero`` (printed ∫ from t0, default): I(t0) = 0, s(t0) = e2(t0); ``cancel``:
         I(t0) = -e2(t0), so s(t0) = 0 (no reaching phase).
@@ -157,6 +168,9 @@ class AITSMCConfig(MappingConfig):
         default=0.2, metadata=param("boundary layer ϵ of s/(‖s‖+ϵ)", "rad/s", 0.0)
     )
     psi_error: str = field(default="e2", metadata=param("error in Ψ's 6th entry: e2 or e1"))
+    feedback_sign: str = field(
+        default="minus", metadata=param("sign of τ1's feedback term: minus or plus (printed)")
+    )
     integral_init: str = field(
         default="zero", metadata=param("integral state at t0: zero or cancel (s(t0) = 0)")
     )
@@ -171,10 +185,6 @@ class AITSMCConfig(MappingConfig):
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         one_of("exponent_pair", self.exponent_pair, EXPONENT_PAIRS)
-        alpha, beta = EXPONENT_PAIRS[self.exponent_pair]
-        if 2 * alpha - beta <= 0:  # unreachable with the table above; kept as the stated rule
-            raise ConfigError("exponent_pair", self.exponent_pair,
-                              "2α - β must be > 0 (else sig^{β/(2α-β)}(e1) is singular)")
         for name in ("k1", "k2", "k"):
             set_(self, name, vector(name, getattr(self, name), minimum=0.0, strict=True))
         set_(self, "gamma", vector("gamma", self.gamma, allowed_lengths=(1, N_PSI), minimum=0.0))
@@ -191,6 +201,7 @@ class AITSMCConfig(MappingConfig):
         one_of("unit_vector", self.unit_vector, UNIT_VECTOR_FORMS)
         set_(self, "boundary_epsilon", positive("boundary_epsilon", self.boundary_epsilon))
         one_of("psi_error", self.psi_error, PSI_ERRORS)
+        one_of("feedback_sign", self.feedback_sign, FEEDBACK_SIGNS)
         one_of("integral_init", self.integral_init, INTEGRAL_INITS)
         set_(self, "adapt_dt_max", positive("adapt_dt_max", self.adapt_dt_max))
         one_of("saturation", self.saturation, SATURATION_FORMS)
@@ -234,8 +245,9 @@ def aitsmc_kernel(
     eps: float,
     mu: float,
     dead_zone: float,
+    fb_sign: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, float]:
-    """The AITSMC law for any joint count (r2 = β/α, r1 = β/(2α-β)).
+    """The AITSMC law for any joint count (r2 = β/α, r1 = β/(2α-β), fb_sign = -1 or +1).
 
     Returns
     -------
@@ -278,7 +290,7 @@ def aitsmc_kernel(
     u = unit_vector(s, uv_code, eps)
     v = np.empty(nj)
     for i in range(nj):
-        v[i] = ddqd[i] - f[i] - k[i] * s[i] - gain * u[i]  # eq 84 (τ1 with "-", τ2)
+        v[i] = ddqd[i] + fb_sign * f[i] - k[i] * s[i] - gain * u[i]  # eq 84: τ1, τ2
     tau = computed_torque(M0, h0, v)
     chi = s_norm + mu if s_norm > dead_zone else 0.0  # eq 86 (dead_zone = 0: as printed)
     return tau, s, f, psi, gain, chi
@@ -340,7 +352,7 @@ class AITSMC(Controller):
         tau, s, f, psi, gain, chi = aitsmc_kernel(
             M0, h0, q, dq, e1, e2, ddqd, self.integral, self._k1, self._k2, self._k,
             self.a_hat, self._r2, self._r1, c.psi_error == "e1", self._uv, c.boundary_epsilon,
-            c.mu, c.a_hat_dead_zone,
+            c.mu, c.a_hat_dead_zone, FEEDBACK_SIGNS[c.feedback_sign],
         )
         self._f = f
         self._rate = self._gamma * psi * chi

@@ -1,0 +1,561 @@
+"""Benchmark: column-wise bag decoding + metrics vs per-message decoding (rosbags, mcap_ros2).
+
+Generates (vectorised CDR encoding, zstd chunks with message indexes and a summary) a recording
+of ``--minutes`` minutes at 1 kHz: /joint_states, /effort_controller/commands and
+/tvsmc/diagnostics every sample, a /reference preview window every ``--reference-every`` samples.
+Then, in a fresh subprocess (so peak RSS is that of the reading alone):
+
+* ours: ``read_columns`` over the whole bag (diagnostics rows e1, tau_cmd, saturated kept) and
+  ``compute_metrics`` -> messages/s;
+* baselines, same run, on a sample of the same bag's messages: ``rosbags`` typestore
+  ``deserialize_cdr`` per message (raw bytes handed over, I/O not counted: favours it) and the
+  ``mcap`` reader with the ``mcap_ros2`` decoder (reading + decoding, as its users run it).
+
+Prints figures and the ratio against the faster baseline (target >= 50x).
+
+Usage: ``python bench/bench_analysis.py [--minutes 60] [--keep DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+import zstandard
+
+NS = 1_000_000_000
+H_NS = 1_000_000
+N_JOINTS = 2
+FIELDS = (
+    "e1 e2 s z tau_unsat tau_cmd saturated t_manoeuvre tf tau_max delta d0 d1 d2 "
+    "rejected_inputs safe_hold"
+).split()
+CHUNK_SAMPLES = 2000  # divides 10 s: stamp-label lengths never change inside a chunk
+MAGIC = b"\x89MCAP0\r\n"
+TOPICS = {
+    1: ("/joint_states", "sensor_msgs/msg/JointState"),
+    2: ("/effort_controller/commands", "std_msgs/msg/Float64MultiArray"),
+    3: ("/tvsmc/diagnostics", "std_msgs/msg/Float64MultiArray"),
+    4: ("/reference", "trajectory_msgs/msg/JointTrajectory"),
+}
+
+
+# -- a tiny CDR template encoder (values patched in afterwards with numpy) ----------------------
+
+
+class _Enc:
+    def __init__(self) -> None:
+        self.b = bytearray(b"\x00\x01\x00\x00")
+        self.at: dict[str, int] = {}
+
+    def align(self, n: int) -> None:
+        self.b += bytes((-(len(self.b) - 4)) % n)
+
+    def u32(self, v: int, name: str | None = None) -> None:
+        self.align(4)
+        if name:
+            self.at[name] = len(self.b)
+        self.b += struct.pack("<I", v)
+
+    def i32(self, v: int, name: str | None = None) -> None:
+        self.align(4)
+        if name:
+            self.at[name] = len(self.b)
+        self.b += struct.pack("<i", v)
+
+    def string(self, s: str, name: str | None = None) -> None:
+        raw = s.encode() + b"\x00"
+        self.u32(len(raw))
+        if name:
+            self.at[name] = len(self.b)
+        self.b += raw
+
+    def f64s(self, n: int, name: str) -> None:
+        self.u32(n)
+        if n:
+            self.align(8)
+        self.at[name] = len(self.b)
+        self.b += bytes(8 * n)
+
+
+def _label(sec_digits: int) -> str:
+    return "stamp=" + "0" * sec_digits + ".000000000"
+
+
+def _tpl_joint_state() -> _Enc:
+    e = _Enc()
+    e.i32(0, "sec")
+    e.u32(0, "nsec")
+    e.string("")
+    e.u32(N_JOINTS)
+    for j in range(N_JOINTS):
+        e.string(f"joint{j + 1}")
+    for f in ("position", "velocity", "effort"):
+        e.f64s(N_JOINTS, f)
+    return e
+
+
+def _tpl_multi(dims: list[tuple[str, int, int]], n_data: int) -> _Enc:
+    e = _Enc()
+    e.u32(len(dims))
+    for i, (lab, size, stride) in enumerate(dims):
+        e.string(lab, f"label{i}")
+        e.u32(size)
+        e.u32(stride)
+    e.u32(0)
+    e.f64s(n_data, "data")
+    return e
+
+
+def _tpl_reference(points: int) -> _Enc:
+    e = _Enc()
+    e.i32(0, "sec")
+    e.u32(0, "nsec")
+    e.string("")
+    e.u32(N_JOINTS)
+    for j in range(N_JOINTS):
+        e.string(f"joint{j + 1}")
+    e.u32(points)
+    for i in range(points):
+        for f in ("positions", "velocities", "accelerations"):
+            e.f64s(N_JOINTS, f"{i}.{f}")
+        e.f64s(0, f"{i}.effort")
+        e.i32(0, f"{i}.tsec")
+        e.u32(i * H_NS, f"{i}.tnsec")
+    return e
+
+
+def _put(rows: np.ndarray, off: int, values: np.ndarray, dtype: str) -> None:
+    """Write ``values`` (K,) or (K, m) of ``dtype`` into byte columns ``off..`` of ``rows``."""
+    v = np.ascontiguousarray(values, dtype=dtype)
+    k = rows.shape[0]
+    width = v.dtype.itemsize * (v.size // k)
+    rows[:, off : off + width] = v.reshape(k, -1).view(np.uint8).reshape(k, width)
+
+
+def _put_digits(rows: np.ndarray, off: int, values: np.ndarray, width: int) -> None:
+    powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
+    rows[:, off : off + width] = (48 + (values[:, None] // powers) % 10).astype(np.uint8)
+
+
+def _records(channel: int, payload: np.ndarray, log_ns: np.ndarray) -> np.ndarray:
+    """MCAP message records (K, 31 + L) around payload rows (K, L)."""
+    k, length = payload.shape
+    rec = np.zeros((k, 31 + length), dtype=np.uint8)
+    rec[:, 0] = 0x05
+    _put(rec, 1, np.full(k, 22 + length), "<u8")
+    _put(rec, 9, np.full(k, channel), "<u2")
+    _put(rec, 11, np.arange(k), "<u4")
+    _put(rec, 15, log_ns, "<u8")
+    _put(rec, 23, log_ns, "<u8")
+    rec[:, 31:] = payload
+    return rec
+
+
+def _signals(t: np.ndarray) -> dict[str, np.ndarray]:
+    tm = t[:, None] * np.ones(N_JOINTS)
+    e1 = 0.5 * np.exp(-5.0 * (tm % 60.0)) * np.array([1.0, -1.0])
+    tau_unsat = 80.0 * np.exp(-3.0 * (tm % 60.0)) * np.cos(tm * [1.0, 2.0]) + np.sin(900 * tm)
+    return {
+        "q": np.sin(tm * [1.0, 1.5]) + e1,
+        "qdot": np.cos(tm * [1.0, 1.5]),
+        "e1": e1,
+        "tau_unsat": tau_unsat,
+        "tau_cmd": np.clip(tau_unsat, -50.0, 50.0),
+    }
+
+
+def generate(path: Path, minutes: float, reference_every: int, window: int) -> dict[str, int]:
+    """Write the synthetic recording; returns message counts per topic."""
+    n_samples = int(round(minutes * 60_000))
+    counts = dict.fromkeys(TOPICS, 0)
+    comp = zstandard.ZstdCompressor(level=1, threads=-1)
+    chunk_index: list[bytes] = []
+    js_t = _tpl_joint_state()
+    ref_t = _tpl_reference(window)
+    with path.open("wb") as fh:
+        fh.write(MAGIC)
+        _write_record(fh, 0x01, _str("ros2") + _str("bench_analysis"))
+        for start in range(0, n_samples, CHUNK_SAMPLES):
+            k = np.arange(start, min(start + CHUNK_SAMPLES, n_samples), dtype=np.int64)
+            t_ns = k * H_NS
+            digits = len(str(int(t_ns[-1] // NS)))
+            cmd_t = _tpl_multi([("joint", N_JOINTS, N_JOINTS), (_label(digits), 1, 1)], N_JOINTS)
+            diag_t = _tpl_multi(
+                [
+                    ("fields=" + ",".join(FIELDS), len(FIELDS), len(FIELDS) * N_JOINTS),
+                    ("joints=joint1,joint2", N_JOINTS, N_JOINTS),
+                    (_label(digits), 1, 1),
+                    ("controller=atvsmc", 1, 1),
+                ],
+                len(FIELDS) * N_JOINTS,
+            )
+            sig = _signals(t_ns / 1e9)
+            sec, nsec = t_ns // NS, t_ns % NS
+            js = np.tile(np.frombuffer(bytes(js_t.b), np.uint8), (k.size, 1))
+            _put(js, js_t.at["sec"], sec, "<i4")
+            _put(js, js_t.at["nsec"], nsec, "<u4")
+            _put(js, js_t.at["position"], sig["q"], "<f8")
+            _put(js, js_t.at["velocity"], sig["qdot"], "<f8")
+            _put(
+                js,
+                js_t.at["effort"],
+                np.vstack((sig["tau_cmd"][:1] * 0, sig["tau_cmd"][:-1])),
+                "<f8",
+            )
+            rows = []
+            for tpl, data, ch in (
+                (cmd_t, sig["tau_cmd"], 2),
+                (diag_t, _diag_block(sig, t_ns / 1e9), 3),
+            ):
+                m = np.tile(np.frombuffer(bytes(tpl.b), np.uint8), (k.size, 1))
+                lab = tpl.at["label1"] if ch == 2 else tpl.at["label2"]
+                _put_digits(m, lab + 6, sec, digits)
+                _put_digits(m, lab + 7 + digits, nsec, 9)
+                _put(m, tpl.at["data"], data, "<f8")
+                rows.append((ch, m))
+            sample_recs = [
+                _records(1, js, t_ns + 1000),
+                _records(2, rows[0][1], t_ns + 2000),
+                _records(3, rows[1][1], t_ns + 3000),
+            ]
+            kr = k[k % reference_every == 0]
+            ref = np.tile(np.frombuffer(bytes(ref_t.b), np.uint8), (kr.size, 1))
+            tr = kr * H_NS
+            _put(ref, ref_t.at["sec"], tr // NS, "<i4")
+            _put(ref, ref_t.at["nsec"], tr % NS, "<u4")
+            for i in range(window):
+                ti = (tr + i * H_NS) / 1e9
+                w = np.array([1.0, 1.5])
+                _put(ref, ref_t.at[f"{i}.positions"], np.sin(np.outer(ti, w)), "<f8")
+                _put(ref, ref_t.at[f"{i}.velocities"], w * np.cos(np.outer(ti, w)), "<f8")
+                _put(ref, ref_t.at[f"{i}.accelerations"], -w * w * np.sin(np.outer(ti, w)), "<f8")
+            ref_recs = _records(4, ref, tr + 500)
+            body = _chunk_body(ref_recs, sample_recs)
+            counts[1] += k.size
+            counts[2] += k.size
+            counts[3] += k.size
+            counts[4] += kr.size
+            chunk_index.append(_write_chunk(fh, comp, body, ref_recs, tr + 500, sample_recs, t_ns))
+        _write_summary(fh, chunk_index, counts, n_samples)
+    return counts
+
+
+def _diag_block(sig: dict[str, np.ndarray], t: np.ndarray) -> np.ndarray:
+    n = t.size
+    ones = np.ones((n, N_JOINTS))
+    rows = {
+        "e1": sig["e1"],
+        "e2": -5.0 * sig["e1"],
+        "s": 0.01 * np.sin(50 * t)[:, None] * ones,
+        "z": 0.0 * ones,
+        "tau_unsat": sig["tau_unsat"],
+        "tau_cmd": sig["tau_cmd"],
+        "saturated": (np.abs(sig["tau_unsat"]) > 50.0).astype(float),
+        "t_manoeuvre": t[:, None] * ones,
+        "tf": ones,
+        "tau_max": 50.0 * ones,
+        "delta": (1.0 + 1e-4 * t)[:, None] * ones,
+        "d0": (1e-4 * t)[:, None] * ones,
+        "d1": (2e-4 * t)[:, None] * ones,
+        "d2": (3e-4 * t)[:, None] * ones,
+        "rejected_inputs": 0.0 * ones,
+        "safe_hold": 0.0 * ones,
+    }
+    return np.stack([rows[f] for f in FIELDS], axis=1).reshape(n, -1)
+
+
+def _str(s: str) -> bytes:
+    raw = s.encode()
+    return struct.pack("<I", len(raw)) + raw
+
+
+def _write_record(fh: BinaryIO, op: int, body: bytes) -> int:
+    pos = fh.tell()
+    fh.write(struct.pack("<BQ", op, len(body)) + body)
+    return pos
+
+
+def _chunk_body(ref_recs: np.ndarray, sample_recs: list[np.ndarray]) -> bytes:
+    interleaved = np.concatenate(sample_recs, axis=1)  # js, cmd, diag of one sample per row
+    return ref_recs.tobytes() + interleaved.tobytes()
+
+
+def _write_chunk(
+    fh: BinaryIO,
+    comp: zstandard.ZstdCompressor,
+    body: bytes,
+    ref_recs: np.ndarray,
+    ref_log: np.ndarray,
+    sample_recs: list[np.ndarray],
+    t_ns: np.ndarray,
+) -> bytes:
+    compressed = comp.compress(body)
+    start_t, end_t = int(t_ns[0]), int(t_ns[-1] + 3000)
+    head = struct.pack("<QQQI", start_t, end_t, len(body), 0) + _str("zstd")
+    chunk_pos = _write_record(fh, 0x06, head + struct.pack("<Q", len(compressed)) + compressed)
+    chunk_len = fh.tell() - chunk_pos
+    # message indexes: (log time, offset) of each channel's records in the uncompressed chunk
+    index: dict[int, tuple[np.ndarray, np.ndarray]] = {
+        4: (ref_log, np.arange(ref_recs.shape[0], dtype=np.int64) * ref_recs.shape[1])
+    }
+    row = sum(r.shape[1] for r in sample_recs)
+    base = ref_recs.size + np.arange(t_ns.size, dtype=np.int64) * row
+    col = 0
+    for ch, recs in zip((1, 2, 3), sample_recs, strict=True):
+        index[ch] = (t_ns + 1000 * ch, base + col)
+        col += recs.shape[1]
+    index_start = fh.tell()
+    index_offsets = b""
+    for ch, (times, off) in index.items():
+        pairs = np.empty((off.size, 2), dtype="<u8")
+        pairs[:, 0], pairs[:, 1] = times, off
+        pos = _write_record(fh, 0x07, struct.pack("<HI", ch, pairs.nbytes) + pairs.tobytes())
+        index_offsets += struct.pack("<HQ", ch, pos)
+    index_len = fh.tell() - index_start
+    return (
+        struct.pack("<QQQQ", start_t, end_t, chunk_pos, chunk_len)
+        + struct.pack("<I", len(index_offsets))
+        + index_offsets
+        + struct.pack("<Q", index_len)
+        + _str("zstd")
+        + struct.pack("<QQ", len(compressed), len(body))
+    )
+
+
+def _write_summary(
+    fh: BinaryIO, chunk_index: list[bytes], counts: dict[int, int], n_samples: int
+) -> None:
+    _write_record(fh, 0x0F, struct.pack("<I", 0))
+    summary_start = fh.tell()
+    types = sorted({t for _topic, t in TOPICS.values()})
+    for sid, t in enumerate(types, start=1):
+        text = _ROS2MSG[t].encode()
+        _write_record(fh, 0x03, struct.pack("<H", sid) + _str(t) + _str("ros2msg") + _u32b(text))
+    for cid, (topic, t) in TOPICS.items():
+        sid = types.index(t) + 1
+        body = struct.pack("<HH", cid, sid) + _str(topic) + _str("cdr") + struct.pack("<I", 0)
+        _write_record(fh, 0x04, body)
+    stats = struct.pack(
+        "<QHIIII", sum(counts.values()), len(types), len(TOPICS), 0, 0, len(chunk_index)
+    )
+    stats += struct.pack("<QQ", 0, n_samples * H_NS)
+    per = b"".join(struct.pack("<HQ", c, n) for c, n in counts.items())
+    _write_record(fh, 0x0B, stats + struct.pack("<I", len(per)) + per)
+    for rec in chunk_index:
+        _write_record(fh, 0x08, rec)
+    summary_offset_start = fh.tell()
+    _write_record(fh, 0x02, struct.pack("<QQI", summary_start, summary_offset_start, 0))
+    fh.write(MAGIC)
+
+
+def _u32b(raw: bytes) -> bytes:
+    return struct.pack("<I", len(raw)) + raw
+
+
+_SEP = "\n" + "=" * 80 + "\n"
+_TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec"
+_HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id"
+_ROS2MSG = {
+    "sensor_msgs/msg/JointState": (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+        "float64[] effort" + _SEP + _HEADER + _SEP + _TIME
+    ),
+    "std_msgs/msg/Float64MultiArray": (
+        "std_msgs/MultiArrayLayout layout\nfloat64[] data"
+        + _SEP
+        + "MSG: std_msgs/MultiArrayLayout\nstd_msgs/MultiArrayDimension[] dim\n"
+        "uint32 data_offset"
+        + _SEP
+        + "MSG: std_msgs/MultiArrayDimension\nstring label\nuint32 size\nuint32 stride"
+    ),
+    "trajectory_msgs/msg/JointTrajectory": (
+        "std_msgs/Header header\nstring[] joint_names\n"
+        "trajectory_msgs/JointTrajectoryPoint[] points"
+        + _SEP
+        + _HEADER
+        + _SEP
+        + _TIME
+        + _SEP
+        + "MSG: trajectory_msgs/JointTrajectoryPoint\nfloat64[] positions\n"
+        "float64[] velocities\nfloat64[] accelerations\nfloat64[] effort\n"
+        "builtin_interfaces/Duration time_from_start"
+        + _SEP
+        + "MSG: builtin_interfaces/Duration\nint32 sec\nuint32 nanosec"
+    ),
+}
+
+
+# -- measurements (run in a fresh process) ------------------------------------------------------
+
+
+def measure_ours(path: Path) -> dict[str, float]:
+    """Column decoding of the whole bag + metrics; returns figures."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tvsmc_ros.bag.columns import JOINT_STATE, MULTI_ARRAY, TRAJECTORY, read_columns
+    from tvsmc_ros.bag.reader import open_bag
+    from tvsmc_ros.core.metrics import compute_metrics
+
+    def keep_rows(labels: tuple[str, ...]) -> np.ndarray:
+        names = next(lab for lab in labels if lab.startswith("fields="))[7:].split(",")
+        rows = [names.index(f) for f in ("e1", "tau_cmd", "saturated")]
+        return np.array([r * N_JOINTS + j for r in rows for j in range(N_JOINTS)])
+
+    t_start = time.perf_counter()
+    with open_bag(path) as bag:
+        total = sum(t.count for t in bag.topics().values())
+        cols = read_columns(
+            bag,
+            {
+                "/joint_states": JOINT_STATE,
+                "/effort_controller/commands": MULTI_ARRAY,
+                "/tvsmc/diagnostics": MULTI_ARRAY,
+                "/reference": TRAJECTORY,
+            },
+            keep={"/tvsmc/diagnostics": keep_rows},
+        )
+    t_read = time.perf_counter() - t_start
+    diag = cols["/tvsmc/diagnostics"]
+    data = diag.data.reshape(-1, 3, N_JOINTS)
+    t = diag.stamp_ns / 1e9
+    m = compute_metrics(
+        t, data[:, 0], data[:, 1], tf=1.0, tau_max=50.0, t0=0.0, saturated=data[:, 2]
+    )
+    elapsed = time.perf_counter() - t_start
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {
+        "messages": float(total),
+        "seconds_read": t_read,
+        "seconds_total": elapsed,
+        "msgs_per_s": total / elapsed,
+        "peak_rss_mb": rss_mb,
+        "iae_joint1": m.iae[0],
+        "isv_joint1": m.isv[0],
+        "output_mb": sum(
+            getattr(c, f).nbytes
+            for c in cols.values()
+            for f in ("stamp_ns", "data", "position", "velocity", "effort", "positions")
+            if hasattr(c, f)
+        )
+        / 1e6,
+    }
+
+
+def _sample_raw(path: Path, n: int) -> list[tuple[str, str, bytes]]:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tvsmc_ros.bag.reader import open_bag
+
+    types = {topic: t for topic, t in TOPICS.values()}
+    out = []
+    with open_bag(path) as bag:
+        for msg in bag.messages():
+            out.append((msg.topic, types[msg.topic], msg.data))
+            if len(out) >= n:
+                break
+    return out
+
+
+def measure_rosbags(path: Path, n: int) -> float:
+    """Per-message rosbags deserialize_cdr on raw bytes (I/O excluded); messages/s."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    sample = _sample_raw(path, n)
+    t0 = time.perf_counter()
+    for _topic, typ, data in sample:
+        ts.deserialize_cdr(data, typ)
+    return len(sample) / (time.perf_counter() - t0)
+
+
+def measure_mcap_ros2(path: Path, n: int) -> float:
+    """mcap reader + mcap_ros2 decoder over the first ``n`` messages; messages/s."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    t0 = time.perf_counter()
+    count = 0
+    with path.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _ in reader.iter_decoded_messages(log_time_order=False):
+            count += 1
+            if count >= n:
+                break
+    return count / (time.perf_counter() - t0)
+
+
+def _child(mode: str, path: Path, n: int) -> dict[str, float]:
+    res = subprocess.run(
+        [sys.executable, __file__, "--child", mode, "--bag", str(path), "--sample", str(n)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if res.returncode != 0:
+        raise SystemExit(f"bench child {mode} failed: {res.stderr.strip().splitlines()[-1:]}")
+    return json.loads(res.stdout)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--minutes", type=float, default=60.0, help="recording length [min]")
+    p.add_argument("--sample", type=int, default=60_000, help="baseline sample [messages]")
+    p.add_argument("--reference-every", type=int, default=10, help="samples per window")
+    p.add_argument("--window", type=int, default=20, help="points per reference window")
+    p.add_argument("--keep", type=Path, help="write the bag here and keep it")
+    p.add_argument("--child", choices=("ours", "rosbags", "mcap_ros2"), help=argparse.SUPPRESS)
+    p.add_argument("--bag", type=Path, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.child:
+        fn = {
+            "ours": lambda: measure_ours(args.bag),
+            "rosbags": lambda: {"msgs_per_s": measure_rosbags(args.bag, args.sample)},
+            "mcap_ros2": lambda: {"msgs_per_s": measure_mcap_ros2(args.bag, args.sample)},
+        }[args.child]
+        print(json.dumps(fn()))
+        return 0
+    with tempfile.TemporaryDirectory(prefix="bench_analysis_") as tmp:
+        path = (args.keep or Path(tmp)) / "bench.mcap"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        counts = generate(path, args.minutes, args.reference_every, args.window)
+        gen_s = time.perf_counter() - t0
+        size_mb = path.stat().st_size / 1e6
+        print(
+            f"generated {args.minutes:g} min at 1 kHz: {sum(counts.values()):,} messages "
+            f"({', '.join(f'{TOPICS[c][0]} {n:,}' for c, n in counts.items())}), "
+            f"{size_mb:.0f} MB zstd, in {gen_s:.1f} s"
+        )
+        ours = _child("ours", path, args.sample)
+        rb = _child("rosbags", path, args.sample)["msgs_per_s"]
+        m2 = _child("mcap_ros2", path, args.sample)["msgs_per_s"]
+    best = max(rb, m2)
+    print(
+        f"ours (column reader + metrics): {ours['messages']:,.0f} messages in "
+        f"{ours['seconds_total']:.2f} s (read {ours['seconds_read']:.2f} s) = "
+        f"{ours['msgs_per_s']:,.0f} msgs/s, peak RSS {ours['peak_rss_mb']:.0f} MB "
+        f"(columns kept {ours['output_mb']:.0f} MB); IAE1 {ours['iae_joint1']:.4g} rad s"
+    )
+    print(
+        f"rosbags deserialize_cdr per message (sample {args.sample:,}, I/O excluded): "
+        f"{rb:,.0f} msgs/s"
+    )
+    print(f"mcap + mcap_ros2 decoder per message (sample {args.sample:,}): {m2:,.0f} msgs/s")
+    ratio = ours["msgs_per_s"] / best
+    print(
+        f"ratio ours / faster baseline = {ratio:.1f}x (target >= 50x): "
+        f"{'MET' if ratio >= 50 else 'NOT MET'}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,311 @@
+"""Minimal little-endian CDR (XCDR1, as rmw_fastrtps writes it) for the graph's hot messages.
+
+Encoding/decoding JointState, Float64MultiArray and Clock through Python message objects costs
+tens of µs per message in rclpy; on the 1 kHz lockstep path that is most of a step. These
+helpers read and write the serialized bytes directly (``raw=True`` subscriptions, ``publish``
+of ``bytes``). Layout rules: a 4-byte encapsulation header ``00 01 00 00``; every primitive is
+aligned to its size relative to the end of that header; a string is a uint32 length (with the
+terminating NUL) then the bytes and the NUL; a sequence is a uint32 count then the elements.
+test/nodes/test_messages.py checks every encoder and decoder against rclpy's
+``serialize_message``/``deserialize_message``.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+HEADER = b"\x00\x01\x00\x00"
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<iI")
+
+
+class CdrError(ValueError):
+    """Bytes that are not a well-formed message of the expected layout."""
+
+
+class Writer:
+    """Appends CDR primitives to a buffer (offsets relative to the encapsulation header)."""
+
+    __slots__ = ("buf",)
+
+    def __init__(self) -> None:
+        self.buf = bytearray(HEADER)
+
+    def _align(self, n: int) -> None:
+        pad = -(len(self.buf) - 4) % n
+        if pad:
+            self.buf += b"\x00" * pad
+
+    def u32(self, value: int) -> None:
+        """uint32 (also the sequence/string length prefix)."""
+        self._align(4)
+        self.buf += _U32.pack(value)
+
+    def time(self, sec: int, nanosec: int) -> None:
+        """builtin_interfaces/Time (int32 sec, uint32 nanosec)."""
+        self._align(4)
+        self.buf += _TIME.pack(sec, nanosec)
+
+    def string(self, text: str) -> None:
+        """A string with its length prefix and NUL."""
+        raw = text.encode("utf-8")
+        self.u32(len(raw) + 1)
+        self.buf += raw + b"\x00"
+
+    def doubles(self, values: FloatArray) -> None:
+        """A sequence<float64>."""
+        arr = np.ascontiguousarray(values, dtype="<f8")
+        self.u32(arr.size)
+        if arr.size:
+            self._align(8)
+            self.buf += arr.tobytes()
+
+    def bytes(self) -> bytes:
+        """The message bytes."""
+        return bytes(self.buf)
+
+
+class Reader:
+    """Reads CDR primitives from message bytes; raises CdrError past the end."""
+
+    __slots__ = ("data", "pos")
+
+    def __init__(self, data: bytes) -> None:
+        if len(data) < 4 or data[1] != 1:
+            raise CdrError("not little-endian CDR")
+        self.data = data
+        self.pos = 4
+
+    def _align(self, n: int) -> None:
+        self.pos += -(self.pos - 4) % n
+
+    def _need(self, n: int) -> None:
+        if self.pos + n > len(self.data):
+            raise CdrError("message is truncated")
+
+    def u32(self) -> int:
+        """uint32."""
+        self._align(4)
+        self._need(4)
+        (v,) = _U32.unpack_from(self.data, self.pos)
+        self.pos += 4
+        return int(v)
+
+    def time(self) -> tuple[int, int]:
+        """(sec, nanosec)."""
+        self._align(4)
+        self._need(8)
+        sec, nsec = _TIME.unpack_from(self.data, self.pos)
+        self.pos += 8
+        return int(sec), int(nsec)
+
+    def string(self) -> str:
+        """A string (length prefix, bytes, NUL)."""
+        n = self.u32()
+        if n == 0:
+            return ""
+        self._need(n)
+        raw = self.data[self.pos:self.pos + n - 1]
+        self.pos += n
+        return raw.decode("utf-8")
+
+    def strings(self) -> list[str]:
+        """A sequence<string>."""
+        return [self.string() for _ in range(self.u32())]
+
+    def doubles(self) -> FloatArray:
+        """A sequence<float64> (a copy)."""
+        n = self.u32()
+        if n == 0:
+            return np.zeros(0)
+        self._align(8)
+        self._need(8 * n)
+        out = np.frombuffer(self.data, dtype="<f8", count=n, offset=self.pos).astype(np.float64)
+        self.pos += 8 * n
+        return out
+
+
+def encode_joint_state(
+    sec: int, nanosec: int, names: Sequence[str], q: FloatArray, dq: FloatArray,
+    effort: FloatArray, frame_id: str = "",
+) -> bytes:
+    """sensor_msgs/JointState bytes."""
+    w = Writer()
+    w.time(sec, nanosec)
+    w.string(frame_id)
+    w.u32(len(names))
+    for name in names:
+        w.string(name)
+    w.doubles(q)
+    w.doubles(dq)
+    w.doubles(effort)
+    return w.bytes()
+
+
+def decode_joint_state(
+    data: bytes,
+) -> tuple[tuple[int, int], list[str], FloatArray, FloatArray, FloatArray]:
+    """((sec, nanosec), names, position, velocity, effort) of JointState bytes."""
+    r = Reader(data)
+    stamp = r.time()
+    r.string()
+    names = r.strings()
+    return stamp, names, r.doubles(), r.doubles(), r.doubles()
+
+
+def encode_multiarray(dims: Sequence[tuple[str, int, int]], data: FloatArray,
+                      data_offset: int = 0) -> bytes:
+    """std_msgs/Float64MultiArray bytes: dims = (label, size, stride) each."""
+    w = Writer()
+    w.u32(len(dims))
+    for label, size, stride in dims:
+        w.string(label)
+        w.u32(size)
+        w.u32(stride)
+    w.u32(data_offset)
+    w.doubles(data)
+    return w.bytes()
+
+
+def decode_multiarray(data: bytes) -> tuple[list[tuple[str, int, int]], FloatArray]:
+    """(dims, data) of Float64MultiArray bytes (data_offset ignored)."""
+    r = Reader(data)
+    dims = [(r.string(), r.u32(), r.u32()) for _ in range(r.u32())]
+    r.u32()
+    return dims, r.doubles()
+
+
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    """rosgraph_msgs/Clock bytes."""
+    return HEADER + _TIME.pack(sec, nanosec)
+
+
+# --- fixed layouts: one struct call per message on the hot path ----------------------------------
+
+
+def _pad(pos: int, n: int) -> int:
+    """Padding bytes that align ``pos`` (relative to the header end) to ``n``."""
+    return -pos % n
+
+
+class FixedJointState:
+    """JointState bytes for fixed joint ``names`` and an empty frame_id, in one ``pack``.
+
+    :meth:`decode` takes the same layout in one ``unpack_from`` and returns None for any other
+    layout (then use :func:`decode_joint_state`).
+    """
+
+    def __init__(self, names: Sequence[str]) -> None:
+        n = len(names)
+        w = Writer()
+        w.string("")
+        w.u32(n)
+        for name in names:
+            w.string(name)
+        self.middle = bytes(w.buf[4:])  # frame_id + names, starting right after the stamp
+        # Meaningful byte ranges of the middle (padding may hold anything on the wire).
+        self._checks: list[tuple[int, int]] = []
+        pos = 8  # relative to the header end, after the stamp
+        for text in ["", *names]:
+            pos += _pad(pos, 4)
+            size = 4 + len(text.encode("utf-8")) + 1
+            self._checks.append((4 + pos, 4 + pos + size))
+            pos += size
+            if not self._checks[1:] and text == "":
+                pos += _pad(pos, 4)
+                self._checks.append((4 + pos, 4 + pos + 4))  # the names count
+                pos += 4
+        pos = 8 + len(self.middle)
+        fmt = f"<4siI{len(self.middle)}s"
+        for _ in range(3):
+            p4 = _pad(pos, 4)
+            pos += p4 + 4
+            p8 = _pad(pos, 8) if n else 0
+            pos += p8 + 8 * n
+            fmt += f"{p4}xI{p8}x{n}d"
+        self.n = n
+        self.struct = struct.Struct(fmt)
+        self._body = struct.Struct(fmt[:1] + fmt[1 + len(f"4siI{len(self.middle)}s"):])
+        self._offset = 12 + len(self.middle)
+
+    def encode(self, sec: int, nanosec: int, q: FloatArray, dq: FloatArray,
+               effort: FloatArray) -> bytes:
+        """The message bytes (stamp, q [rad], q̇ [rad/s], effort [N m])."""
+        n = self.n
+        return self.struct.pack(HEADER, sec, nanosec, self.middle, n, *q.tolist(), n, *dq.tolist(),
+                                n, *effort.tolist())
+
+    def decode(self, data: bytes) -> tuple[int, int, FloatArray, FloatArray, FloatArray] | None:
+        """(sec, nanosec, q, q̇, effort) when ``data`` has exactly this layout, else None."""
+        if len(data) != self.struct.size:
+            return None
+        for start, end in self._checks:
+            if data[start:end] != self.middle[start - 12:end - 12]:
+                return None
+        sec, nsec = _TIME.unpack_from(data, 4)
+        vals = self._body.unpack_from(data, self._offset)
+        n = self.n
+        if vals[0] != n or vals[n + 1] != n or vals[2 * n + 2] != n:
+            return None
+        arr = np.array(vals, dtype=np.float64)
+        return sec, nsec, arr[1:n + 1], arr[n + 2:2 * n + 2], arr[2 * n + 3:]
+
+
+class FixedCommand:
+    """Float64MultiArray command bytes ``[("joint", n, n), (stamp label, 1, 1)]``, per label
+    length one cached struct (the label length changes only when sec gains a digit)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self._cache: dict[int, struct.Struct] = {}
+
+    def _struct(self, label_len: int) -> struct.Struct:
+        st = self._cache.get(label_len)
+        if st is None:
+            pos = 4 + 4 + 6  # dims count, "joint" length, "joint\0"
+            fmt = "<4sII6s"
+            p = _pad(pos, 4)
+            fmt += f"{p}xII"
+            pos += p + 8
+            fmt += f"I{label_len + 1}s"
+            pos += 4 + label_len + 1
+            p = _pad(pos, 4)
+            fmt += f"{p}xIII"  # size, stride, data_offset
+            pos += p + 12
+            fmt += "I"
+            pos += 4
+            p = _pad(pos, 8) if self.n else 0
+            fmt += f"{p}x{self.n}d"
+            st = struct.Struct(fmt)
+            self._cache[label_len] = st
+        return st
+
+    def encode(self, label: str, tau: FloatArray) -> bytes:
+        """Bytes of the command ``tau`` [N m] carrying the layout label ``label``."""
+        raw = label.encode("ascii")
+        n = self.n
+        return self._struct(len(raw)).pack(
+            HEADER, 2, 6, b"joint\x00", n, n, len(raw) + 1, raw + b"\x00", 1, 1, 0, n,
+            *tau.tolist())
+
+    def decode(self, data: bytes) -> tuple[str, FloatArray] | None:
+        """(stamp label, data) when ``data`` has exactly this layout, else None."""
+        if len(data) < 32:
+            return None
+        (label_len,) = _U32.unpack_from(data, 28)
+        if not 1 <= label_len <= 64:
+            return None
+        st = self._struct(label_len - 1)
+        if len(data) != st.size:
+            return None
+        v = st.unpack_from(data)
+        n = self.n
+        if v[1:6] != (2, 6, b"joint\x00", n, n) or v[8:12] != (1, 1, 0, n):
+            return None
+        label = v[7][:-1].decode("ascii", errors="replace")
+        return label, np.array(v[12:], dtype=np.float64)

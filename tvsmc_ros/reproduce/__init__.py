@@ -1,0 +1,1 @@
+"""The paper's section 3, reproduced through the ROS graph (``tvsmc reproduce``)."""

@@ -1,0 +1,331 @@
+"""``tvsmc run``: the whole experiment in one command.
+
+Starts recorder, trajectory, controller and plant as separate processes (lockstep by default),
+waits until the recorder has subscribed to every topic of the experiment, releases the plant,
+shows progress, stops everything cleanly when the plant is done, then analyses the bag, prints
+the summary table and writes the plots. Output folder layout::
+
+    <out>/params.yaml      the parameters every node was started with
+    <out>/bag/             the rosbag2 MCAP bag (metadata.yaml + bag_0.mcap)
+    <out>/logs/<node>.log  each node's output
+    <out>/report.json      the metrics (``tvsmc analyze --json`` of the bag)
+    <out>/plots/*.png      the figures
+
+Exit codes: 0 success (also after Ctrl-C when every child stopped cleanly), 1 a node failed or
+the run did not finish, 2 bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.core.controllers import CONTROLLERS
+from tvsmc_ros.domain import localhost_env
+
+#: Topics of the experiment (what the recorder must be subscribed to before the plant starts).
+EXPERIMENT_TOPICS = (
+    "/clock",
+    "/joint_states",
+    "/reference",
+    "/effort_controller/commands",
+    "/tvsmc/diagnostics",
+)
+START_ORDER = ("recorder", "trajectory", "controller", "plant")
+
+
+class RunError(RuntimeError):
+    """The experiment failed (a node died, timed out, or its output is unusable)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="tvsmc run",
+        description="Run plant, trajectory, controller and recorder, then analyse the bag.",
+    )
+    p.add_argument("--controller", default="rtvsmc", help=f"mode: {', '.join(CONTROLLERS)}")
+    p.add_argument("--tf", type=float, default=None, help="prescribed convergence time [s]")
+    p.add_argument("--duration", type=float, default=10.0, help="simulated run length [s]")
+    p.add_argument("--realtime", action="store_true", help="realtime mode (wall clock)")
+    p.add_argument("--gravity-form", choices=("printed", "physical"), default=None)
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<time>)")
+    p.add_argument("--params", type=Path, default=None, help="base parameters file")
+    p.add_argument(
+        "--set", dest="sets", action="append", default=[], metavar="NODE.PARAM=VALUE",
+        help="override one parameter (YAML value), e.g. controller.K=[150.0]; repeatable",
+    )
+    p.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s]")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    return p
+
+
+def _parse_sets(items: Sequence[str]) -> dict[str, dict[str, Any]]:
+    import yaml
+
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        node, dot, param = key.partition(".")
+        if not sep or not dot or node not in START_ORDER or not param:
+            raise ConfigError("--set", item, "must look like NODE.PARAM=VALUE with NODE one of "
+                              + ", ".join(START_ORDER))
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise ConfigError("--set", item, f"value is not YAML: {exc}") from None
+        section = out.setdefault(node, {})
+        parts = param.split(".")
+        for part in parts[:-1]:
+            section = section.setdefault(part, {})
+        section[parts[-1]] = value
+    return out
+
+
+def _overrides(args: argparse.Namespace, bag_dir: Path) -> dict[str, dict[str, Any]]:
+    """Per-node parameter overrides for this run (validated where the core can validate)."""
+    from tvsmc_ros.core.controllers.tvsmc import TVSMCConfig
+
+    if args.controller not in CONTROLLERS:
+        raise ConfigError(
+            "--controller", args.controller, f"must be one of {', '.join(CONTROLLERS)}"
+        )
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError("--duration", args.duration, "must be a finite value > 0")
+    if args.tf is not None:
+        TVSMCConfig(tf=args.tf)  # raises ConfigError with the rule
+    mode = "realtime" if args.realtime else "lockstep"
+    sim = not args.realtime
+    common = {"time_mode": mode, "use_sim_time": sim}
+    ov: dict[str, dict[str, Any]] = {
+        "plant": {**common, "duration": float(args.duration), "exit_on_done": True,
+                  "wait_for_start": True},
+        "trajectory": dict(common),
+        "controller": {**common, "mode": args.controller},
+        "recorder": {"use_sim_time": sim, "output": str(bag_dir),
+                     "topics": list(EXPERIMENT_TOPICS)},
+    }
+    if args.tf is not None:
+        ov["controller"]["tf"] = float(args.tf)
+    if args.gravity_form is not None:
+        ov["plant"]["gravity_form"] = args.gravity_form
+        ov["controller"]["gravity_form"] = args.gravity_form
+    for node, params in _parse_sets(args.sets).items():
+        ov.setdefault(node, {}).update(params)
+    return ov
+
+
+class _Monitor:
+    """A small rclpy node in this process: graph checks, the plant's start service, progress."""
+
+    def __init__(self, realtime: bool) -> None:
+        import rclpy
+        from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, args=["--ros-args", "--disable-rosout-logs"])
+        self.node = rclpy.create_node("tvsmc_run_monitor", context=self.context,
+                                      enable_rosout=False, start_parameter_services=False)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_time = 0.0
+        self._first_stamp: float | None = None
+        if realtime:
+            self.node.create_subscription(JointState, "/joint_states", self._on_state,
+                                          qos_profile_sensor_data)
+        else:
+            self.node.create_subscription(Clock, "/clock", self._on_clock,
+                                          qos_profile_sensor_data)
+        self._start = self.node.create_client(Trigger, "/plant/start")
+        self._trigger = Trigger
+
+    def _on_clock(self, msg: Any) -> None:
+        self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def _on_state(self, msg: Any) -> None:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if self._first_stamp is None:
+            self._first_stamp = t
+        self.sim_time = t - self._first_stamp
+
+    def spin(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def recorder_ready(self) -> bool:
+        """True when node 'recorder' subscribes every experiment topic."""
+        for topic in EXPERIMENT_TOPICS:
+            infos = self.node.get_subscriptions_info_by_topic(topic)
+            if not any(i.node_name == "recorder" for i in infos):
+                return False
+        return True
+
+    def start_plant(self, timeout: float) -> None:
+        if not self._start.wait_for_service(timeout_sec=timeout):
+            raise RunError("the plant's /plant/start service did not appear")
+        future = self._start.call_async(self._trigger.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            self.spin(0.05)
+        result = future.result() if future.done() else None
+        if result is None or not result.success:
+            raise RunError(f"the plant refused to start: {getattr(result, 'message', 'timeout')}")
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def _tail(graph: Any, name: str, lines: int = 15) -> str:
+    text = graph.log(name).strip().splitlines()
+    return "\n".join("    " + ln for ln in text[-lines:])
+
+
+def _run_graph(args: argparse.Namespace, out: Path, params_file: Path, env: dict[str, str],
+               interrupted: list[bool]) -> None:
+    """Start, release, watch and stop the node processes; raises RunError on failure."""
+    from tvsmc_ros.graph import Graph
+
+    progress = None
+    if not args.quiet:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                            TextColumn("{task.completed:.2f}/{task.total:.2f} s"),
+                            TimeElapsedColumn(), transient=False)
+    graph = Graph(params_file, env=env, nodes=START_ORDER, log_dir=out / "logs", isolate=True)
+    monitor = _Monitor(args.realtime)
+    timeout = args.timeout or (60.0 + args.duration * (3.0 if args.realtime else 10.0))
+    failure: str | None = None
+    try:
+        graph.start()
+        deadline = time.monotonic() + 60.0
+        while not monitor.recorder_ready():
+            _check_alive(graph, expect_running=START_ORDER)
+            if interrupted[0]:
+                return
+            if time.monotonic() > deadline:
+                raise RunError("the recorder did not subscribe to every topic within 60 s:\n"
+                               + _tail(graph, "recorder"))
+            monitor.spin(0.1)
+        monitor.spin(0.3)  # let the endpoints match both ways before the first sample
+        monitor.start_plant(timeout=30.0)
+        t_end = time.monotonic() + timeout
+        task = None
+        if progress is not None:
+            progress.start()
+            mode = "realtime" if args.realtime else "lockstep"
+            task = progress.add_task(f"{args.controller} ({mode})", total=args.duration)
+        while True:
+            monitor.spin(0.1)
+            if progress is not None and task is not None:
+                progress.update(task, completed=min(monitor.sim_time, args.duration))
+            if interrupted[0]:
+                break
+            plant_code = graph.procs["plant"].poll()
+            if plant_code is not None:
+                if plant_code != 0:
+                    raise RunError(
+                        f"plant exited with code {plant_code}:\n" + _tail(graph, "plant")
+                    )
+                break
+            _check_alive(graph, expect_running=("recorder", "trajectory", "controller"))
+            if time.monotonic() > t_end:
+                raise RunError(f"the run did not finish within {timeout:.0f} s (wall)")
+        if progress is not None and task is not None and not interrupted[0]:
+            progress.update(task, completed=args.duration)
+        monitor.spin(0.5)  # in-flight messages reach the recorder
+    except RunError as exc:
+        failure = str(exc)
+    finally:
+        if progress is not None:
+            progress.stop()
+        monitor.close()
+        codes = graph.stop(grace=15.0)
+    bad = {n: c for n, c in codes.items() if c not in (0, None)}
+    if failure is not None:
+        raise RunError(failure)
+    if bad:
+        details = "\n".join(f"  {n}: exit {c}\n{_tail(graph, n)}" for n, c in bad.items())
+        raise RunError(f"nodes did not stop cleanly:\n{details}")
+
+
+def _check_alive(graph: Any, expect_running: Sequence[str]) -> None:
+    for name in expect_running:
+        code = graph.procs[name].poll()
+        if code is not None:
+            raise RunError(f"{name} exited early with code {code}:\n" + _tail(graph, name))
+
+
+def _analyse(args: argparse.Namespace, out: Path) -> int:
+    from tvsmc_ros.analysis.report import analyze_bag, render_table, reports_to_json
+
+    report = analyze_bag(out / "bag", label=args.controller)
+    render_table([report])
+    (out / "report.json").write_text(json.dumps(reports_to_json([report]), indent=2) + "\n")
+    if not args.no_plots:
+        from tvsmc_ros.analysis.plots import write_plots
+
+        files = write_plots([report], out / "plots")
+        print(f"plots: {len(files)} files in {out / 'plots'}")
+    print(f"bag: {out / 'bag'}\nreport: {out / 'report.json'}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out: Path = args.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S_{args.controller}")
+    if out.exists() and any(out.iterdir()):
+        print(f"tvsmc run: {out} exists and is not empty; choose another --out", file=sys.stderr)
+        return 2
+    try:
+        overrides = _overrides(args, out / "bag")
+        from tvsmc_ros.graph import DEFAULT_PARAMS, write_params
+
+        base = args.params or DEFAULT_PARAMS
+        out.mkdir(parents=True, exist_ok=True)
+        params_file = write_params(out / "params.yaml", overrides, base=base)
+    except (ConfigError, OSError, ValueError) as exc:
+        print(f"tvsmc run: {exc}", file=sys.stderr)
+        return 2
+    env = dict(os.environ)
+    domain = localhost_env(env)
+    print(f"tvsmc run: {args.controller}, {args.duration:g} s "
+          f"{'realtime' if args.realtime else 'lockstep'}, ROS_DOMAIN_ID={domain}, "
+          f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, output {out}")
+    interrupted = [False]
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        interrupted[0] = True
+
+    old_int = signal.signal(signal.SIGINT, on_signal)
+    old_term = signal.signal(signal.SIGTERM, on_signal)
+    try:
+        _run_graph(args, out, params_file, env, interrupted)
+    except RunError as exc:
+        print(f"tvsmc run: FAILED: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+    if interrupted[0]:
+        print("tvsmc run: interrupted; every node stopped cleanly, the bag is complete")
+    try:
+        return _analyse(args, out)
+    except Exception as exc:  # noqa: BLE001 - one line for the user, whatever the analysis raised
+        print(f"tvsmc run: analysis failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 0 if interrupted[0] else 1
