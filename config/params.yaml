@@ -46,7 +46,7 @@ controller:
   ros__parameters:
     use_sim_time: true
     time_mode: lockstep
-    mode: rtvsmc                 # rtvsmc | atvsmc
+    mode: rtvsmc                 # rtvsmc | atvsmc | anftsmc | aitsmc | ctpd
     gravity_form: printed
     joint_names: [joint1, joint2]
     state_timeout: 0.02          # realtime staleness [s]
@@ -68,3 +68,43 @@ controller:
     saturation: smooth
     tau_max: 50.0
     inverse_norm: spectral
+    # Baseline laws (section 3.3): their options live under the mode name.
+    anftsmc:
+      alpha: 2.0
+      beta: 1.6666666666666667
+      k1: [1.0]
+      k2: [1.0]
+      k: [250.0]
+      eta: 0.5
+      lambda_gains: [0.01, 0.01, 0.01]
+      b_hat_init: [0.0, 0.0, 0.0]
+      b_hat_max: .inf
+      adapt_dt_max: 0.05
+      switching: sign
+      epsilon: 0.1
+      rho: 0.7
+      saturation: "none"
+      tau_max: 50.0
+    aitsmc:
+      exponent_pair: swapped
+      k1: [3.0]
+      k2: [1.0]
+      k: [100.0]
+      gamma: [100.0]
+      a_hat_init: [0.0]
+      a_hat_max: .inf
+      mu: 0.001
+      a_hat_dead_zone: 0.0
+      unit_vector: boundary_layer
+      boundary_epsilon: 0.2
+      psi_error: e2
+      feedback_sign: minus
+      integral_init: zero
+      adapt_dt_max: 0.05
+      saturation: "none"
+      tau_max: 50.0
+    ctpd:
+      Kp: [100.0]
+      Kd: [20.0]
+      saturation: clip
+      tau_max: 50.0

@@ -54,7 +54,7 @@ def test_rk4_is_fourth_order() -> None:
                                                                         2_000_000)]
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
     for r in ratios:
-        assert 13.0 < r < 19.0, (errs, ratios)
+        assert 15.0 < r < 17.0, (errs, ratios)  # measured 16.05, 16.03
 
 
 def test_disturbance_enters_at_the_stage_times() -> None:

@@ -140,7 +140,7 @@ def test_energy_balance_with_physical_gravity() -> None:
     x = rk4_two_link(arm.packed, 0.0, x0, 0, 100_000, 20_000, tau[0], tau[1])  # 2 s at 0.1 ms
     work = tau @ (x[:2] - x0[:2])
     drift = (_energy(arm, x) - _energy(arm, x0)) - work
-    assert abs(drift) < 1e-8, drift
+    assert abs(drift) < 1e-10, drift  # measured 1e-12 J
     assert abs(_energy(arm, x) - _energy(arm, x0)) > 1.0  # the check is not vacuous
 
 

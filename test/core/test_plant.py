@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 from core.toymodels import DecoupledMasses, GenericTwoLink
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.disturbance import Disturbance
@@ -108,3 +110,13 @@ def test_check_state() -> None:
     check_state(np.zeros(2), np.zeros(2))
     with pytest.raises(ConfigError, match=r"dq\[1\]"):
         check_state(np.zeros(2), np.array([0.0, math.nan]))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-1.7e308, 1.7e308), st.floats(-1.7e308, 1.7e308), st.floats(1e-3, 1e4))
+def test_applied_torque_never_exceeds_the_effort_limit(t1: float, t2: float,
+                                                       limit: float) -> None:
+    plant = Plant(TwoLinkArm.true_plant(), step_ns=1_000_000, effort_limit=limit)
+    applied = plant.advance(0, 1_000_000, np.array([t1, t2]))
+    assert np.all(np.abs(applied) <= limit)
+    assert np.all(applied == np.clip([t1, t2], -limit, limit))

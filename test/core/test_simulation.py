@@ -92,6 +92,7 @@ class _HugeAcceleration(PaperReference):
         return q, dq, np.array([1e308, 0.0]) if t > 0.003 else np.zeros(2)
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # plain-Python run
 @pytest.mark.parametrize("fast", [False, True])
 def test_both_loops_raise_like_step(fast: bool) -> None:
     sc = paper_scenario(duration=0.02, reference=_NaNAfter())

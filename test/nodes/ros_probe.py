@@ -15,8 +15,7 @@ import numpy as np
 import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue, SetParametersResult
-from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
-from rcl_interfaces.srv import SetParametersAtomically
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters, SetParametersAtomically
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -38,12 +37,14 @@ class Collected:
 class Probe:
     """A test-side node: collects /joint_states and /tvsmc/diagnostics, calls services."""
 
-    def __init__(self, name: str = "test_probe") -> None:
+    def __init__(self, name: str = "test_probe", states: bool = True) -> None:
         self.node: Node = rclpy.create_node(name)
         self.data = Collected()
         self.executor = make_executor()
         self.executor.add_node(self.node)
-        self.node.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS)
+        if states:
+            self.node.create_subscription(JointState, "/joint_states", self._on_state,
+                                          STREAM_QOS)
         self.node.create_subscription(Float64MultiArray, "/tvsmc/diagnostics", self._on_diag,
                                       STREAM_QOS)
 

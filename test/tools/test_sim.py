@@ -73,7 +73,7 @@ def test_json_with_options(ros_env: dict[str, str], tmp_path: Path) -> None:
 
 
 def test_ideal_scenario_defaults_and_overrides(ros_env: dict[str, str]) -> None:
-    res = _tvsmc(ros_env, "ideal", "--duration", "1.1", "--json")
+    res = _tvsmc(ros_env, "--scenario", "ideal", "--duration", "1.1", "--json")
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert doc["scenario"]["plant_factor"] == 1.0 and doc["scenario"]["disturbance_scale"] == 0
@@ -103,6 +103,8 @@ def test_ideal_scenario_defaults_and_overrides(ros_env: dict[str, str]) -> None:
         (["--tf", "abc"], "argument --tf: not a number: 'abc'"),
         (["--controller", "pid"], "argument --controller: invalid choice: 'pid'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
+        (["ideal", "--scenario", "paper"], "two scenarios given: ideal and paper"),
+        (["--scenario", "moon"], "argument --scenario: invalid choice: 'moon'"),
     ],
 )
 def test_bad_values_one_line_exit_2(args: list[str], expected: str,
@@ -153,11 +155,13 @@ def test_every_controller_option_is_settable() -> None:
 
 def test_options_reach_the_scenario_and_controller() -> None:
     args = sim.build_parser().parse_args(
-        ["--gravity-form", "physical", "--plant-factor", "1.1", "--disturbance-scale", "0.5",
+        ["--scenario", "paper", "--gravity-form", "physical", "--plant-factor", "1.1",
+         "--disturbance-scale", "0.5",
          "--control-period", "0.002", "--plant-step", "0.0005", "--dq0", "0", "0",
          "--effort-limit", "80", "--eta", "0.7", "--epsilon", "0.2", "--inverse-norm",
          "frobenius", "--d-hat-max", "9", "--d-hat-init", "1", "1", "1", "--adapt-dt-max",
          "0.01", "--n", "3", "--p", "3"])
+    args.scenario = args.scenario_flag
     scenario, ctrl = sim.make_run(args)
     assert scenario.gravity_form == "physical" and scenario.plant_factor == 1.1
     assert scenario.disturbance_scale == 0.5 and scenario.period_ns == 2_000_000

@@ -19,14 +19,14 @@ Memory: one decompressed chunk at a time plus the columns kept.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.bag.reader import Bag, BagError, ByteViews, ChunkData, MessageSpans
+from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans, row_view
 
 __all__ = [
     "JOINT_STATE",
@@ -49,6 +49,8 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 NS = 1_000_000_000
 _STAMP_LABEL = re.compile(r"^stamp=(\d+)\.(\d{9})$")
 _TEMPLATE_ROUNDS = 8
+BATCH_BYTES = 8 << 20
+"""Decompressed chunks are decoded in batches of about this many bytes."""
 
 Meta = tuple[object, ...]
 Arrays = dict[str, NDArray]
@@ -264,45 +266,124 @@ def _merge(ranges: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
     return out
 
 
-def _words(ranges: Sequence[tuple[int, int]]) -> dict[str, NDArray[np.int64]]:
-    """Cover byte ranges exactly with 8/4/2/1-byte words: word code -> offsets."""
-    out: dict[str, list[int]] = {"<u8": [], "<u4": [], "<u2": [], "u1": []}
-    for a, b in _merge(ranges):
-        pos = a
-        for size, code in ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1")):
-            while b - pos >= size:
-                out[code].append(pos)
-                pos += size
-    return {k: np.asarray(v, dtype=np.int64) for k, v in out.items() if v}
+@dataclass
+class _Plan:
+    """A template compiled for whole-row decoding (cached per topic and message length)."""
+
+    t: Template
+    raw: NDArray[np.uint8]
+    struct_idx: NDArray[np.int64]
+    ranges: list[tuple[int, int]]
+    select: dict[str, NDArray[np.intp]]
+    struct_words: NDArray[np.int64]
+    struct_ref: NDArray[np.uint64]
+    float_cols: NDArray[np.int64]
+    float_split: list[tuple[str, int, int]]
+    int_cols: dict[str, tuple[list[str], NDArray[np.int64]]]
 
 
-def _matching(t: Template, views: ByteViews, starts: NDArray[np.int64]) -> NDArray[np.bool_]:
-    """Rows whose structure bytes equal the first row's (the template's message)."""
-    ok = np.ones(starts.size, dtype=bool)
-    for code, offs in _words(t.struct).items():
-        block = views.gather(code, starts, offs)
-        ok &= np.all(block == block[0], axis=1)
-    for off, width in t.digits.values():
-        d = views.gather("u1", starts, off + np.arange(width))
-        ok &= np.all((d >= 48) & (d <= 57), axis=1)
+def _byte_cols(offsets: Sequence[int], width: int) -> NDArray[np.int64]:
+    off = np.asarray(offsets, dtype=np.int64)
+    return (off[:, None] + np.arange(width, dtype=np.int64)).ravel()
+
+
+def _compile(t: Template, raw: bytes, select: dict[str, NDArray[np.intp]] | None) -> _Plan:
+    merged = _merge(t.struct)
+    parts = [np.arange(a, b, dtype=np.int64) for a, b in merged]
+    struct_idx = np.concatenate(parts) if parts else np.empty(0, np.int64)
+    float_offs: list[int] = []
+    split: list[tuple[str, int, int]] = []
+    for name, (off, n) in t.floats.items():
+        idx = np.arange(n) if select is None or name not in select else select[name]
+        first = len(float_offs)
+        float_offs.extend(int(off + 8 * i) for i in np.asarray(idx).tolist())
+        split.append((name, first, len(float_offs)))
+    e = "<" if t.little else ">"
+    ints: dict[str, tuple[list[str], list[int]]] = {}
+    for name, (off, code) in t.ints.items():
+        names, offs = ints.setdefault(e + code, ([], []))
+        names.append(name)
+        offs.append(off)
+    pad = (-struct_idx.size) % 8
+    words = np.concatenate((struct_idx, np.full(pad, struct_idx[-1] if struct_idx.size else 0)))
+    raw_u8 = np.frombuffer(raw, dtype=np.uint8)
+    return _Plan(
+        t=t,
+        raw=raw_u8,
+        struct_idx=struct_idx,
+        ranges=merged,
+        select=dict(select or {}),
+        struct_words=words.astype(np.int64),
+        struct_ref=raw_u8[words].view("<u8") if words.size else np.empty(0, np.uint64),
+        float_cols=_byte_cols(float_offs, 8),
+        float_split=split,
+        int_cols={k: (v[0], _byte_cols(v[1], 4)) for k, v in ints.items()},
+    )
+
+
+def _fits(plan: _Plan, row: NDArray[np.uint8]) -> bool:
+    """Whether a message has the plan's structure bytes and valid stamp digits."""
+    if row.size != plan.raw.size:
+        return False
+    if not np.array_equal(row[plan.struct_idx], plan.raw[plan.struct_idx]):
+        return False
+    return all(
+        bool(np.all((row[o : o + w] >= 48) & (row[o : o + w] <= 57)))
+        for o, w in plan.t.digits.values()
+    )
+
+
+_MAX_SLICES = 8
+"""Layouts with at most this many structure ranges / value runs are read with slice copies
+(fast, strided); others (e.g. long preview windows) with one column gather."""
+
+
+def _matching(plan: _Plan, rows: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Rows whose structure bytes equal the plan's."""
+    ok = np.ones(rows.shape[0], dtype=bool)
+    if len(plan.ranges) <= _MAX_SLICES:
+        blocks = [(rows[:, a:b], plan.raw[a:b]) for a, b in plan.ranges]
+    else:
+        blocks = [(rows.take(plan.struct_words, axis=1).view("<u8"), plan.struct_ref)]
+    for block, ref in blocks:
+        bad = block != ref
+        if bad.any():
+            ok &= ~bad.any(axis=1)
+    for o, w in plan.t.digits.values():
+        d = rows[:, o : o + w]
+        wrong = (d < 48) | (d > 57)
+        if wrong.any():
+            ok &= ~wrong.any(axis=1)
     return ok
 
 
-def _extract(
-    t: Template,
-    views: ByteViews,
-    starts: NDArray[np.int64],
-    select: dict[str, NDArray[np.intp]] | None,
-) -> Arrays:
+def _extract(plan: _Plan, rows: NDArray[np.uint8]) -> Arrays:
+    t = plan.t
     e = "<" if t.little else ">"
+    n = rows.shape[0]
     out: Arrays = {}
-    for name, (off, code) in t.ints.items():
-        out[name] = views.gather(e + code, starts, np.array([off]))[:, 0].astype(np.int64)
-    for name, (off, n) in t.floats.items():
-        idx = np.arange(n) if select is None or name not in select else select[name]
-        out[name] = views.gather(e + "f8", starts, off + 8 * idx).astype(np.float64, copy=False)
+    if len(t.ints) <= _MAX_SLICES:
+        for name, (off, code) in t.ints.items():
+            out[name] = rows[:, off : off + 4].copy().view(e + code)[:, 0].astype(np.int64)
+    else:
+        for code, (names, cols) in plan.int_cols.items():
+            block = rows.take(cols, axis=1).view(code).astype(np.int64)
+            for i, name in enumerate(names):
+                out[name] = block[:, i]
+    if len(t.floats) <= _MAX_SLICES:
+        for name, (off, count) in t.floats.items():
+            block = rows[:, off : off + 8 * count].copy().view(e + "f8")
+            idx = plan.select.get(name)
+            out[name] = block if idx is None else block[:, idx]
+    else:
+        floats = rows.take(plan.float_cols, axis=1).view(e + "f8")
+        for name, a, b in plan.float_split:
+            out[name] = np.empty((n, 0)) if a == b else floats[:, a:b]
+    if not t.little:
+        for name in t.floats:
+            out[name] = out[name].astype(np.float64)
     for name, (off, width) in t.digits.items():
-        d = views.gather("u1", starts, off + np.arange(width)).astype(np.int64) - 48
+        d = rows[:, off : off + width].astype(np.int64) - 48
         out[name] = d @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
     return out
 
@@ -318,33 +399,44 @@ class Sink(Protocol):
 
 
 def decode_spans(
-    msg_type: str, buf: NDArray[np.uint8], spans: MessageSpans, where: str, sink: Sink
+    msg_type: str,
+    buf: NDArray[np.uint8],
+    spans: MessageSpans,
+    where: str,
+    sink: Sink,
+    cache: dict[int, object] | None = None,
 ) -> None:
     """Decode one topic's messages of a chunk column-wise; hand each layout's rows to ``sink``.
 
     ``sink(meta, arrays, log_time)`` receives the structure, the value arrays (one row per
     message; float fields narrowed by ``sink.select(meta)``) and the messages' log times [ns].
+    ``cache`` (one per topic, kept across chunks) holds compiled layouts by message length.
     """
-    views = ByteViews(buf)
-    for length in np.unique(spans.length):
+    plans: dict[int, object] = {} if cache is None else cache
+    for length in np.unique(spans.length).tolist():
         sel = np.flatnonzero(spans.length == length)
         starts = spans.start[sel]
         log_t = spans.log_time[sel]
+        rows = row_view(buf, starts, length)
         for _ in range(_TEMPLATE_ROUNDS):
-            if starts.size == 0:
+            if rows.shape[0] == 0:
                 break
-            a = int(starts[0])
-            t = decode_message(msg_type, buf[a : a + int(length)].tobytes(), where)
-            ok = _matching(t, views, starts)
-            ok[0] = True
+            plan = plans.get(length)
+            if not isinstance(plan, _Plan) or not _fits(plan, rows[0]):
+                raw = rows[0].tobytes()
+                t = decode_message(msg_type, raw, where)
+                plan = _compile(t, raw, sink.select(t.meta))
+                plans[length] = plan
+            ok = _matching(plan, rows)
             if ok.all():
-                sink(t.meta, _extract(t, views, starts, sink.select(t.meta)), log_t)
+                sink(plan.t.meta, _extract(plan, rows), log_t)
                 starts, log_t = starts[:0], log_t[:0]
                 break
-            sink(t.meta, _extract(t, views, starts[ok], sink.select(t.meta)), log_t[ok])
-            starts, log_t = starts[~ok], log_t[~ok]
+            ok[0] = True
+            sink(plan.t.meta, _extract(plan, rows[ok]), log_t[ok])
+            starts, log_t, rows = starts[~ok], log_t[~ok], rows[~ok]
         for a, lt in zip(starts.tolist(), log_t.tolist(), strict=True):
-            t = decode_message(msg_type, buf[a : a + int(length)].tobytes(), where)
+            t = decode_message(msg_type, buf[a : a + length].tobytes(), where)
             select = sink.select(t.meta)
             values = dict(t.values)
             for name, idx in (select or {}).items():
@@ -372,12 +464,18 @@ class _Rows:
             self.blocks.setdefault(k, []).append(v)
 
     def get(self, key: str, empty: NDArray) -> NDArray:
-        blocks = self.blocks.get(key)
-        return np.concatenate(blocks) if blocks else empty
+        """The rows of ``key`` in one array; the blocks are released (call once per key)."""
+        blocks = self.blocks.pop(key, None)
+        if not blocks:
+            return empty
+        return blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
 
 
-def _order(stamp: NDArray[np.int64], log_time: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Indices sorting by stamp, keeping the first (by log time) of equal stamps."""
+def _order(stamp: NDArray[np.int64], log_time: NDArray[np.int64]) -> NDArray[np.int64] | slice:
+    """Indices sorting by stamp, keeping the first (by log time) of equal stamps; the slice
+    ``[:]`` (no copy) when the stamps already increase strictly."""
+    if stamp.size < 2 or bool(np.all(stamp[1:] > stamp[:-1])):
+        return slice(None)
     idx = np.lexsort((log_time, stamp))
     keep = np.ones(idx.size, dtype=bool)
     keep[1:] = stamp[idx[1:]] != stamp[idx[:-1]]
@@ -583,19 +681,25 @@ class _TrajectorySink:
         m_max = max(p[2].shape[1] for p in self.pending)
 
         def pad(a: NDArray, fill: float) -> NDArray:
+            if a.ndim == 1 or a.shape[1] == m_max:
+                return a
             width = [(0, 0), (0, m_max - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
             return np.pad(a, width, constant_values=fill)
 
-        head = np.concatenate([p[0] for p in self.pending])
-        log_t = np.concatenate([p[1] for p in self.pending])
-        pts = np.concatenate([pad(p[2], np.iinfo(np.int64).max) for p in self.pending])
-        vals = [np.concatenate([pad(p[k], np.nan) for p in self.pending]) for k in (3, 4, 5)]
-        order = np.lexsort((-log_t, head))  # by stamp; equal stamps: latest record first
-        keep = np.ones(order.size, dtype=bool)
-        keep[1:] = head[order[1:]] != head[order[:-1]]
-        order = order[keep]
-        head, log_t, pts = head[order], log_t[order], pts[order]
-        vals = [v[order] for v in vals]
+        def cat(k: int, fill: float) -> NDArray:
+            parts = [pad(p[k], fill) for p in self.pending]
+            return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+        head, log_t = cat(0, 0), cat(1, 0)
+        pts = cat(2, np.iinfo(np.int64).max)
+        vals = [cat(k, np.nan) for k in (3, 4, 5)]
+        if head.size > 1 and not np.all(np.diff(head) > 0):
+            order = np.lexsort((-log_t, head))  # by stamp; equal stamps: latest record first
+            keep = np.ones(order.size, dtype=bool)
+            keep[1:] = head[order[1:]] != head[order[:-1]]
+            order = order[keep]
+            head, log_t, pts = head[order], log_t[order], pts[order]
+            vals = [v[order] for v in vals]
         last = head.size - 1
         nxt = np.append(head[1:], np.iinfo(np.int64).max)
         mask = (pts < nxt[:, None]) & (pts != np.iinfo(np.int64).max)
@@ -696,17 +800,49 @@ def read_columns(
             sinks[topic] = _ClockSink(topic)
         else:
             raise BagError(f"{topic}: no column decoder for {msg_type}")
-    for chunk in _chunks(bag, sinks):
+    caches: dict[str, dict[int, object]] = {topic: {} for topic in sinks}
+    for chunk in _batches(bag, sinks, BATCH_BYTES):
         for topic, spans in chunk.spans.items():
             sink = sinks[topic]
-            decode_spans(topics[topic], chunk.buf, spans, f"{chunk.where} {topic}", sink)
+            where = f"{chunk.where} {topic}"
+            decode_spans(topics[topic], chunk.buf, spans, where, sink, caches[topic])
             if isinstance(sink, _TrajectorySink):
                 sink.flush()
     return {topic: sink.finish() for topic, sink in sinks.items()}
 
 
-def _chunks(bag: Bag, topics: Iterable[str]) -> Iterable[ChunkData]:
+def _batches(bag: Bag, topics: Iterable[str], max_bytes: int) -> Iterator[ChunkData]:
+    """Consecutive chunks merged into buffers of about ``max_bytes`` (amortises the fixed cost
+    of each decoding pass over many small chunks; memory stays bounded by the batch)."""
     wanted = list(topics)
     if not wanted:
-        return []
-    return bag.chunks(wanted)
+        return
+    batch: list[ChunkData] = []
+    size = 0
+    for chunk in bag.chunks(wanted):
+        batch.append(chunk)
+        size += chunk.buf.size
+        if size >= max_bytes:
+            yield _merge_chunks(batch)
+            batch, size = [], 0
+    if batch:
+        yield _merge_chunks(batch)
+
+
+def _merge_chunks(batch: list[ChunkData]) -> ChunkData:
+    if len(batch) == 1:
+        return batch[0]
+    bases = np.cumsum([0] + [c.buf.size for c in batch[:-1]])
+    spans: dict[str, MessageSpans] = {}
+    for topic in dict.fromkeys(t for c in batch for t in c.spans):
+        parts = [
+            (c.spans[topic], int(b)) for c, b in zip(batch, bases, strict=True) if topic in c.spans
+        ]
+        spans[topic] = MessageSpans(
+            np.concatenate([s.start + b for s, b in parts]),
+            np.concatenate([s.length for s, _b in parts]),
+            np.concatenate([s.log_time for s, _b in parts]),
+            np.concatenate([s.publish_time for s, _b in parts]),
+        )
+    where = batch[0].where if batch[0].where == batch[-1].where else f"{batch[0].where}.."
+    return ChunkData(np.concatenate([c.buf for c in batch]), spans, where)

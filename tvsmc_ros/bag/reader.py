@@ -36,6 +36,7 @@ __all__ = [
     "RawMessage",
     "TopicInfo",
     "open_bag",
+    "row_view",
 ]
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -395,6 +396,25 @@ class ByteViews:
         return self.typed(code)[idx].astype(np.int64)
 
 
+def row_view(buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int) -> NDArray[np.uint8]:
+    """(N, length) bytes at ``starts`` of ``buf``: a zero-copy strided view when the starts are
+    evenly spaced (a regular recording), else one row gather. Bounds are the caller's check."""
+    if starts.size > 1:
+        step = int(starts[1] - starts[0])
+        if step >= length and np.all(np.diff(starts) == step):
+            return np.lib.stride_tricks.as_strided(
+                buf[int(starts[0]) :], (starts.size, length), (step, 1), writeable=False
+            )
+    view = np.lib.stride_tricks.as_strided(buf, (buf.size - length + 1, length), (1, 1))
+    return view[starts]
+
+
+def _column(rows: NDArray[np.uint8], offset: int, code: str) -> NDArray[np.int64]:
+    """Integer column of dtype ``code`` at byte ``offset`` of every row, as int64."""
+    width = np.dtype(code).itemsize
+    return rows[:, offset : offset + width].copy().view(code)[:, 0].astype(np.int64)
+
+
 def _sorted(s: MessageSpans) -> MessageSpans:
     order = np.argsort(s.log_time, kind="stable")
     return MessageSpans(s.start[order], s.length[order], s.log_time[order], s.publish_time[order])
@@ -513,20 +533,18 @@ class Bag:
                 continue
             if off.min() < 0 or off.max() + 9 + _MSG_HEADER > buf.size:
                 return None
-            if not np.all(buf[off] == _OP_MESSAGE):
+            head = row_view(buf, off, 9 + _MSG_HEADER)
+            rec_len = _column(head, 1, "<u8")
+            if not np.all(head[:, 0] == _OP_MESSAGE) or np.any(rec_len < _MSG_HEADER):
                 return None
-            views = ByteViews(buf)
-            rec_len = views.at("<u8", off + 1)
-            if np.any(rec_len < _MSG_HEADER) or np.any(off + 9 + rec_len > buf.size):
+            if np.any(off + 9 + rec_len > buf.size) or np.any(_column(head, 9, "<u2") != cid):
                 return None
-            if not np.all(views.at("<u2", off + 9) == cid):
-                return None
-            log_t = views.at("<u8", off + 15)
+            log_t = _column(head, 15, "<u8")
             spans = MessageSpans(
                 start=off + 9 + _MSG_HEADER,
                 length=rec_len - _MSG_HEADER,
                 log_time=log_t,
-                publish_time=views.at("<u8", off + 23),
+                publish_time=_column(head, 23, "<u8"),
             )
             out[cid] = spans if np.all(np.diff(log_t) >= 0) else _sorted(spans)
         return out
@@ -588,16 +606,21 @@ class Bag:
         """
         wanted_topics = None if topics is None else frozenset(topics)
         for mf in self._files:
+            refs = []
             for ref in mf.chunks:
                 wanted = _wanted_ids(mf, wanted_topics)
                 known = ref.index and all(c in mf.channels for c in ref.index)
-                if known and not wanted.intersection(ref.index):
-                    continue
-                buf, spans = self._chunk_spans(mf, ref, wanted_topics)
-                yield ChunkData(
-                    buf, {mf.channels[c].topic: s for c, s in spans.items()}, f"{mf.name}"
-                )
+                if not (known and not wanted.intersection(ref.index)):
+                    refs.append(ref)
+            for ref in refs:
+                yield self._chunk_data(mf, ref, wanted_topics)
             yield from self._unchunked_batches(mf, wanted_topics)
+
+    def _chunk_data(
+        self, mf: _McapFile, ref: _ChunkRef, topics: frozenset[str] | None
+    ) -> ChunkData:
+        buf, spans = self._chunk_spans(mf, ref, topics)
+        return ChunkData(buf, {mf.channels[c].topic: s for c, s in spans.items()}, mf.name)
 
     def _unchunked_batches(
         self, mf: _McapFile, topics: frozenset[str] | None

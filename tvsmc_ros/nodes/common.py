@@ -21,6 +21,7 @@ from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_lab
 
 __all__ = [
     "CLOCK_QOS",
+    "LATEST_QOS",
     "EXECUTORS",
     "REFERENCE_QOS",
     "STREAM_QOS",
@@ -56,6 +57,16 @@ CLOCK_QOS = QoSProfile(
 STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+#: Realtime inputs (controller's /joint_states, plant's commands): only the newest sample
+#: matters, so a backlog after a stall is dropped by the middleware instead of being worked off.
+LATEST_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

@@ -22,12 +22,18 @@ Parameters
     than ``state_timeout`` vs the node clock, or no ``/reference`` for ``reference_timeout``
     wall seconds). Runtime sets are validated by building the whole new config (atomic sets are
     refused as a whole, with the ConfigError text); valid values take effect at the next step.
-    A change of ``tf``, ``n``, ``p`` or ``mode`` re-arms the manoeuvre from the current state.
+    A change of ``tf``, ``n`` or ``p`` re-arms the manoeuvre from the current state.
 
-Mode switches are bumpless: the new law is re-armed at the switch (A from the current errors,
-so s = 0), and with s = 0 both TVSMC laws reduce to the same equivalent control. The ATVSMC
-estimates d̂ are kept when leaving ``atvsmc`` and restored (as ``d_hat_init``) when switching
-back (:data:`CARRY_OVER`).
+Mode switches between the two TVSMC laws keep the manoeuvre (t0 and A, so the surface and s
+are continuous) instead of re-arming to s = 0: re-arming drops the robust term -K s - (Δ+η)
+sw(s), which is what rejects the disturbance and the +20 % model error, and the offline paper
+scenario shows a 1.3-2.5 N m torque step at the switch against a normal step-to-step change of
+0.2-0.4 N m. With the surface kept, the laws differ only by Δ vs Δ̂: the first switch to
+``atvsmc`` starts d̂ at the known bounds d (:data:`INITIAL_TRANSFER`), so the torque at the
+switch is the one RTVSMC would give (0.1-0.2 N m change). The estimates d̂ are kept when
+leaving ``atvsmc`` and restored when switching back (:data:`CARRY_OVER`). Switching from
+``atvsmc`` to ``rtvsmc`` changes the switching gain from Δ̂ to Δ and is not bumpless in
+general. A switch to another family (ctpd, anftsmc, aitsmc) starts that law afresh.
 
 Realtime: the controller computes on each new state (event-driven) rather than on its own
 timer: the plant's loop already paces samples at h, so an own timer would add up to one period
@@ -55,7 +61,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
-from tvsmc_ros.nodes.common import REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop
+from tvsmc_ros.nodes.common import LATEST_QOS, REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
     MessageError,
@@ -67,8 +73,9 @@ from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config,
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
 
 TIME_MODES = ("lockstep", "realtime")
-#: Parameters whose change re-arms the manoeuvre from the current state.
-REARM_ON = frozenset({"tf", "n", "p", "mode"})
+#: Parameters whose change re-arms the manoeuvre from the current state (a ``mode`` change
+#: re-arms unless the new law shares the surface: see :meth:`ControllerNode._switch`).
+REARM_ON = frozenset({"tf", "n", "p"})
 _WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
 
 
@@ -79,6 +86,12 @@ def _save_estimates(ctrl: Controller) -> dict[str, Any]:
 #: mode -> function giving the config overrides that carry a law's internal state to the
 #: next activation of the same mode (ATVSMC: the estimates d̂ become d_hat_init).
 CARRY_OVER: dict[str, Callable[[Controller], dict[str, Any]]] = {"atvsmc": _save_estimates}
+
+#: mode -> config overrides for its first activation by a switch from a law of the same family
+#: (ATVSMC from RTVSMC: d̂ starts at the known bounds d, so Δ̂ = Δ and the torque is continuous).
+INITIAL_TRANSFER: dict[str, Callable[[Any], dict[str, Any]]] = {
+    "atvsmc": lambda cfg: {"d_hat_init": tuple(cfg.d_bounds)},
+}
 
 
 class ControllerNode(Node):
@@ -125,7 +138,8 @@ class ControllerNode(Node):
         self.create_subscription(JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS)
         self._states = StateCodec(self.joint_names)
         self._commands = CommandCodec(self.model.n_joints)
-        self.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS,
+        state_qos = LATEST_QOS if self.time_mode == "realtime" else STREAM_QOS
+        self.create_subscription(JointState, "/joint_states", self._on_state, state_qos,
                                  raw=True)
         self.create_service(Trigger, "~/rearm", self._on_rearm)
         self.add_on_set_parameters_callback(self._validate)
@@ -149,6 +163,9 @@ class ControllerNode(Node):
         for name in ("state_timeout", "reference_timeout"):
             if name in new:
                 positive(name, new[name])
+        for other in MODES:  # every law's options stay valid, not only the active one's
+            if other != mode:
+                build_config(other, values)
         return mode, build_config(mode, values), values
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
@@ -177,18 +194,34 @@ class ControllerNode(Node):
         mode, cfg, rearm = self._pending
         self._pending = None
         if mode != self.mode:
-            if self.mode in CARRY_OVER:
-                self._carried[self.mode] = CARRY_OVER[self.mode](self.ctrl)
-            carried = self._carried.get(mode, {})
-            start_cfg = dataclasses.replace(cfg, **carried) if carried else cfg
-            self.ctrl = build_controller(mode, self.model, start_cfg)
-            self.ctrl.request_rearm()
-            self.mode = mode
+            self._switch(mode, cfg, rearm)
         elif hasattr(self.ctrl, "reconfigure"):
             self.ctrl.reconfigure(cfg, rearm=rearm)
         else:
             self.ctrl = build_controller(mode, self.model, cfg)
+            self.ctrl.request_rearm()
         self.config = cfg
+
+    def _switch(self, mode: str, cfg: Any, rearm: bool) -> None:
+        """Bumpless switch to ``mode`` (see the module docstring)."""
+        old = self.ctrl
+        if self.mode in CARRY_OVER:
+            self._carried[self.mode] = CARRY_OVER[self.mode](old)
+        same_family = MODES[mode] is MODES[self.mode]
+        carried = self._carried.get(mode)
+        if carried is None and same_family and mode in INITIAL_TRANSFER:
+            carried = INITIAL_TRANSFER[mode](cfg)
+        start_cfg = dataclasses.replace(cfg, **carried) if carried else cfg
+        new = build_controller(mode, self.model, start_cfg)
+        if same_family and not rearm and old.t0 is not None and hasattr(old, "A"):
+            new.t0 = old.t0  # keep the manoeuvre: same surface, s continuous
+            new.A = old.A.copy()  # type: ignore[attr-defined]
+        else:
+            new.request_rearm()
+        self.get_logger().info(f"mode {self.mode} -> {mode}"
+                               f"{' (re-armed)' if new.t0 is None or rearm else ''}")
+        self.ctrl = new
+        self.mode = mode
 
     def _on_rearm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._rearm = True

@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from tvsmc_ros.core.config import ConfigError
-from tvsmc_ros.core.controllers import CONTROLLERS
+from tvsmc_ros.core.controllers import CONTROLLERS, TVSMCConfig
 
 #: Controller modes the node accepts -> their config dataclass (the core registry, so a mode
 #: added to ``CONTROLLERS`` is available on the ROS side without edits here).
@@ -86,31 +86,59 @@ def field_descriptor(f: Field[Any], *, read_only: bool = False) -> ParameterDesc
     return desc
 
 
-def config_fields() -> dict[str, Field[Any]]:
-    """Every config field of every registered mode, by name (first declaration wins)."""
-    out: dict[str, Field[Any]] = {}
-    for cfg_cls in MODES.values():
+def config_prefix(cfg_cls: type[Any]) -> str:
+    """Parameter-name prefix of a config class's fields.
+
+    The paper's :class:`TVSMCConfig` (modes rtvsmc, atvsmc) uses the bare field names (``tf``,
+    ``K``, ...); every other law's fields live under its mode name (``ctpd.Kp``,
+    ``anftsmc.saturation``), so laws whose fields share a name but not a meaning or a default
+    never share a parameter.
+    """
+    if cfg_cls is TVSMCConfig:
+        return ""
+    owner = next(mode for mode, cls in MODES.items() if cls is cfg_cls)
+    return f"{owner}."
+
+
+def config_parameters() -> dict[str, tuple[type[Any], Field[Any]]]:
+    """Full parameter name -> (config class, field) for every registered mode."""
+    out: dict[str, tuple[type[Any], Field[Any]]] = {}
+    for cfg_cls in dict.fromkeys(MODES.values()):
+        prefix = config_prefix(cfg_cls)
         for f in fields(cfg_cls):
-            out.setdefault(f.name, f)
+            out[prefix + f.name] = (cfg_cls, f)
     return out
 
 
 def declare_config(node: Node) -> dict[str, Any]:
     """Declare one parameter per config field; returns name -> current value (config form)."""
     values: dict[str, Any] = {}
-    for name, f in config_fields().items():
-        p = node.declare_parameter(name, ros_value(_default(f)), field_descriptor(f))
+    for name, (_, f) in config_parameters().items():
+        desc = field_descriptor(f)
+        desc.name = name
+        p = node.declare_parameter(name, ros_value(_default(f)), desc)
         values[name] = config_value(p.value)
     return values
 
 
+def default_config_parameters() -> dict[str, Any]:
+    """Full parameter name -> default value (ROS form), e.g. to write a parameters file."""
+    return {name: ros_value(_default(f)) for name, (_, f) in config_parameters().items()}
+
+
 def build_config(mode: str, values: Mapping[str, Any]) -> Any:
-    """The config object of ``mode`` from parameter values; raises ConfigError."""
+    """The config object of ``mode`` from parameter values (full names); raises ConfigError."""
     if mode not in MODES:
         raise ConfigError("mode", mode, f"must be one of {', '.join(MODES)}")
     cfg_cls = MODES[mode]
-    own = {f.name: values[f.name] for f in fields(cfg_cls) if f.name in values}
-    return cfg_cls.from_mapping(own)
+    prefix = config_prefix(cfg_cls)
+    own = {f.name: values[prefix + f.name] for f in fields(cfg_cls) if prefix + f.name in values}
+    try:
+        return cfg_cls.from_mapping(own)
+    except ConfigError as exc:
+        if prefix and not exc.field.startswith(prefix):
+            raise ConfigError(prefix + exc.field, exc.value, exc.rule) from None
+        raise
 
 
 def declare(

@@ -48,7 +48,7 @@ from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import to_ns
-from tvsmc_ros.nodes.common import CLOCK_QOS, STREAM_QOS, make_executor, spin_loop
+from tvsmc_ros.nodes.common import CLOCK_QOS, LATEST_QOS, STREAM_QOS, make_executor, spin_loop
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare
 
@@ -76,8 +76,8 @@ class PlantNode(Node):
         )
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_QOS)
         self._cmd_sub = self.create_subscription(
-            Float64MultiArray, "/effort_controller/commands", self._on_command, STREAM_QOS,
-            raw=True,
+            Float64MultiArray, "/effort_controller/commands", self._on_command,
+            STREAM_QOS if self.lockstep else LATEST_QOS, raw=True,
         )
         self._states = StateCodec(self.joint_names)
         self._commands = CommandCodec(self.n_joints)

@@ -32,7 +32,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from tvsmc_ros.core.config import ConfigError
-from tvsmc_ros.core.controllers import CONTROLLERS, build_controller
+from tvsmc_ros.core.controllers import build_controller
 from tvsmc_ros.core.controllers.tvsmc import INVERSE_NORMS, TVSMCConfig
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 from tvsmc_ros.core.models import GRAVITY_FORMS
@@ -42,6 +42,8 @@ from tvsmc_ros.core.switching import SWITCHING_FUNCTIONS
 
 PROG = "tvsmc sim"
 SCENARIOS = ("paper", "ideal")
+#: The paper's laws (the comparison controllers have other options and are not exposed here).
+MODES = ("rtvsmc", "atvsmc")
 
 #: CLI option -> TVSMCConfig field (controller options).
 CONTROLLER_OPTIONS = {
@@ -83,10 +85,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Offline closed-loop simulation of the TVSMC controllers (no ROS). "
         "Unset options keep the paper's values (or the ideal scenario's).",
     )
-    p.add_argument("scenario", nargs="?", default="paper", choices=SCENARIOS,
-                   help="named scenario (default: paper)")
-    p.add_argument("--controller", default="rtvsmc", choices=sorted(CONTROLLERS),
-                   help="control law (default: rtvsmc)")
+    p.add_argument("scenario", nargs="?", choices=SCENARIOS,
+                   help="named scenario (default: paper); also --scenario NAME")
+    p.add_argument("--scenario", dest="scenario_flag", choices=SCENARIOS, metavar="NAME",
+                   help=f"named scenario: {', '.join(SCENARIOS)}")
+    p.add_argument("--controller", default="rtvsmc", choices=MODES,
+                   help="control law (default: rtvsmc); the options below are TVSMCConfig's")
     g = p.add_argument_group("controller options (TVSMCConfig)")
     g.add_argument("--tf", type=_number, help=f"prescribed convergence time [s] ({d.tf:g})")
     g.add_argument("--n", type=_number, help=f"surface exponent n > 1 ({d.n:g})")
@@ -232,6 +236,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``tvsmc sim``; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.scenario and args.scenario_flag and args.scenario != args.scenario_flag:
+        parser.error(f"two scenarios given: {args.scenario} and {args.scenario_flag}")
+    args.scenario = args.scenario or args.scenario_flag or "paper"
     try:
         scenario, ctrl = make_run(args)
         controller = build_controller(args.controller, scenario.nominal_model(), ctrl)

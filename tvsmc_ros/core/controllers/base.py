@@ -174,7 +174,7 @@ class Controller(ABC):
             self.arm(t, e1, e2)
         assert self.t0 is not None
         out = self._law(t, t - self.t0, q, dq, e1, e2, ddqd)
-        if not all_finite1(out.tau_cmd):
+        if not all_finite1(_vec(out.tau_cmd).ravel()):
             raise FloatingPointError(f"{self.mode}: non-finite torque computed")
         return out
 

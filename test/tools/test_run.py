@@ -1,0 +1,119 @@
+"""End-to-end tests of ``tvsmc run``: real node processes over real DDS, a real MCAP bag read
+back with an independent reader (rosbags), the analysis report and the plots."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+CLI = [sys.executable, "-m", "tvsmc_ros.tools.cli", "run"]
+
+
+def _run(args: list[str], env: dict[str, str], timeout: float = 240.0
+         ) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _counts(bag: Path) -> dict[str, int]:
+    with AnyReader([bag]) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
+def _leftovers(marker: Path) -> str:
+    res = subprocess.run(["pgrep", "-af", str(marker)], capture_output=True, text=True)
+    return "\n".join(ln for ln in res.stdout.splitlines() if "pgrep" not in ln)
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, str]
+                 ) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    out = tmp_path_factory.mktemp("run") / "paper"
+    res = _run(["--duration", "2.0", "--out", str(out)], ros_env)
+    return out, res
+
+
+def test_run_succeeds_and_writes_everything(lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, res = lockstep_run
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert (out / "bag" / "metadata.yaml").is_file()
+    assert (out / "params.yaml").is_file()
+    assert sorted(p.name for p in (out / "logs").iterdir()) == [
+        "controller.log", "plant.log", "recorder.log", "trajectory.log"]
+    pngs = list((out / "plots").glob("*.png"))
+    assert len(pngs) >= 4, pngs
+    assert "IAE" in res.stdout
+
+
+def test_lockstep_bag_loses_nothing(lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, res = lockstep_run
+    assert res.returncode == 0, res.stderr
+    counts = _counts(out / "bag")
+    n = 2000  # 2 s at 1 kHz: samples t_0 .. t_N on the plant side, N commands
+    assert counts["/effort_controller/commands"] == n
+    assert counts["/tvsmc/diagnostics"] == n
+    assert counts["/joint_states"] == n + 1
+    assert counts["/clock"] == n + 1
+    assert counts["/reference"] >= 1
+
+
+def test_report_meets_prescribed_time(lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, res = lockstep_run
+    assert res.returncode == 0, res.stderr
+    report = json.loads((out / "report.json").read_text())
+    m = report["bags"][0]["metrics"]
+    assert report["bags"][0]["controller"] == "rtvsmc"
+    assert max(m["max_e1_after_tf"]) < 1e-2
+    assert max(m["peak_tau"]) <= 50.0
+
+
+def test_bad_options_exit_2_without_starting(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    for args, needle in ((["--controller", "nope"], "--controller"),
+                         (["--tf", "-1"], "tf"),
+                         (["--duration", "nan"], "--duration"),
+                         (["--set", "controller"], "--set")):
+        res = _run([*args, "--out", str(tmp_path / "x")], ros_env, timeout=60)
+        assert res.returncode == 2, (args, res.stderr)
+        assert needle in res.stderr
+        assert "Traceback" not in res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+        assert not (tmp_path / "x" / "bag").exists()
+
+
+def test_failing_node_gives_clear_error(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    out = tmp_path / "fail"
+    res = _run(["--duration", "1", "--out", str(out), "--set", "controller.rho=2.0"], ros_env,
+               timeout=120)
+    assert res.returncode == 1
+    assert "controller" in res.stderr and "rho" in res.stderr, res.stderr
+    assert _leftovers(out) == ""
+
+
+def test_ctrl_c_stops_every_child_and_finishes_the_bag(tmp_path: Path, ros_env: dict[str, str]
+                                                        ) -> None:
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen([*CLI, "--duration", "600", "--out", str(out), "--no-plots"],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 90
+    mcap = out / "bag"
+    while time.monotonic() < deadline:
+        if list(mcap.glob("*.mcap")) and (out / "logs" / "plant.log").exists() and \
+                "started" in (out / "logs" / "plant.log").read_text(errors="replace"):
+            break
+        time.sleep(0.5)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stdout + stderr
+    assert "interrupted" in stdout
+    assert _leftovers(out) == ""
+    counts = _counts(out / "bag")
+    assert counts["/joint_states"] > 100
