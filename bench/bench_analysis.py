@@ -7,9 +7,9 @@ Then, in a fresh subprocess (so peak RSS is that of the reading alone):
 
 * ours: ``read_columns`` over the whole bag (diagnostics rows e1, tau_cmd, saturated kept) and
   ``compute_metrics`` -> messages/s;
-* baselines, same run, on a sample of the same bag's messages: ``rosbags`` typestore
-  ``deserialize_cdr`` per message (raw bytes handed over, I/O not counted: favours it) and the
-  ``mcap`` reader with the ``mcap_ros2`` decoder (reading + decoding, as its users run it).
+* baselines, same run, on a sample of the same bag's messages (the first ``--sample`` in log
+  order, all four topics): ``rosbags`` typestore ``deserialize_cdr`` and the ``mcap_ros2``
+  decoder, per message on the raw bytes (I/O not counted: favours the baselines).
 
 Prints figures and the ratio against the faster baseline (target >= 50x).
 
@@ -174,11 +174,13 @@ def _signals(t: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def generate(path: Path, minutes: float, reference_every: int, window: int) -> dict[str, int]:
+def generate(
+    path: Path, minutes: float, reference_every: int, window: int, compression: str = "zstd"
+) -> dict[str, int]:
     """Write the synthetic recording; returns message counts per topic."""
     n_samples = int(round(minutes * 60_000))
     counts = dict.fromkeys(TOPICS, 0)
-    comp = zstandard.ZstdCompressor(level=1, threads=-1)
+    comp = zstandard.ZstdCompressor(level=1, threads=-1) if compression == "zstd" else None
     chunk_index: list[bytes] = []
     js_t = _tpl_joint_state()
     ref_t = _tpl_reference(window)
@@ -292,16 +294,17 @@ def _chunk_body(ref_recs: np.ndarray, sample_recs: list[np.ndarray]) -> bytes:
 
 def _write_chunk(
     fh: BinaryIO,
-    comp: zstandard.ZstdCompressor,
+    comp: zstandard.ZstdCompressor | None,
     body: bytes,
     ref_recs: np.ndarray,
     ref_log: np.ndarray,
     sample_recs: list[np.ndarray],
     t_ns: np.ndarray,
 ) -> bytes:
-    compressed = comp.compress(body)
+    compressed = comp.compress(body) if comp is not None else body
+    name = "zstd" if comp is not None else ""
     start_t, end_t = int(t_ns[0]), int(t_ns[-1] + 3000)
-    head = struct.pack("<QQQI", start_t, end_t, len(body), 0) + _str("zstd")
+    head = struct.pack("<QQQI", start_t, end_t, len(body), 0) + _str(name)
     chunk_pos = _write_record(fh, 0x06, head + struct.pack("<Q", len(compressed)) + compressed)
     chunk_len = fh.tell() - chunk_pos
     # message indexes: (log time, offset) of each channel's records in the uncompressed chunk
@@ -327,7 +330,7 @@ def _write_chunk(
         + struct.pack("<I", len(index_offsets))
         + index_offsets
         + struct.pack("<Q", index_len)
-        + _str("zstd")
+        + _str(name)
         + struct.pack("<QQ", len(compressed), len(body))
     )
 
@@ -477,19 +480,24 @@ def measure_rosbags(path: Path, n: int) -> float:
 
 
 def measure_mcap_ros2(path: Path, n: int) -> float:
-    """mcap reader + mcap_ros2 decoder over the first ``n`` messages; messages/s."""
-    from mcap.reader import make_reader
+    """Per-message mcap_ros2 decoder on the same raw sample (I/O excluded); messages/s.
+
+    (The ``mcap`` SeekingReader's own iteration was tried first: on the 1-hour bag it grew past
+    7 GB of RSS, so the decoder is fed the raw bytes like the rosbags baseline.)
+    """
+    from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
+    factory = DecoderFactory()
+    decoders = {}
+    for sid, (_topic, t) in enumerate(sorted(set(TOPICS.values())), start=1):
+        schema = Schema(id=sid, name=t, encoding="ros2msg", data=_ROS2MSG[t].encode())
+        decoders[t] = factory.decoder_for("cdr", schema)
+    sample = _sample_raw(path, n)
     t0 = time.perf_counter()
-    count = 0
-    with path.open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _ in reader.iter_decoded_messages(log_time_order=False):
-            count += 1
-            if count >= n:
-                break
-    return count / (time.perf_counter() - t0)
+    for _topic, typ, data in sample:
+        decoders[typ](data)
+    return len(sample) / (time.perf_counter() - t0)
 
 
 def _child(mode: str, path: Path, n: int) -> dict[str, float]:
@@ -511,6 +519,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reference-every", type=int, default=10, help="samples per window")
     p.add_argument("--window", type=int, default=20, help="points per reference window")
     p.add_argument("--keep", type=Path, help="write the bag here and keep it")
+    p.add_argument(
+        "--compression", choices=("zstd", "none"), default="zstd", help="chunk compression"
+    )
     p.add_argument("--child", choices=("ours", "rosbags", "mcap_ros2"), help=argparse.SUPPRESS)
     p.add_argument("--bag", type=Path, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -526,29 +537,35 @@ def main(argv: list[str] | None = None) -> int:
         path = (args.keep or Path(tmp)) / "bench.mcap"
         path.parent.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
-        counts = generate(path, args.minutes, args.reference_every, args.window)
+        counts = generate(path, args.minutes, args.reference_every, args.window, args.compression)
         gen_s = time.perf_counter() - t0
         size_mb = path.stat().st_size / 1e6
         print(
             f"generated {args.minutes:g} min at 1 kHz: {sum(counts.values()):,} messages "
             f"({', '.join(f'{TOPICS[c][0]} {n:,}' for c, n in counts.items())}), "
-            f"{size_mb:.0f} MB zstd, in {gen_s:.1f} s"
+            f"{size_mb:.0f} MB ({args.compression} chunks), in {gen_s:.1f} s",
+            flush=True,
         )
         ours = _child("ours", path, args.sample)
+        print(
+            f"ours (column reader + metrics): {ours['messages']:,.0f} messages in "
+            f"{ours['seconds_total']:.2f} s (read {ours['seconds_read']:.2f} s) = "
+            f"{ours['msgs_per_s']:,.0f} msgs/s, peak RSS {ours['peak_rss_mb']:.0f} MB "
+            f"(columns kept {ours['output_mb']:.0f} MB); IAE1 {ours['iae_joint1']:.4g} rad s",
+            flush=True,
+        )
         rb = _child("rosbags", path, args.sample)["msgs_per_s"]
+        print(
+            f"rosbags deserialize_cdr per message (sample {args.sample:,}, I/O excluded): "
+            f"{rb:,.0f} msgs/s",
+            flush=True,
+        )
         m2 = _child("mcap_ros2", path, args.sample)["msgs_per_s"]
+        print(
+            f"mcap_ros2 decoder per message (same sample, I/O excluded): {m2:,.0f} msgs/s",
+            flush=True,
+        )
     best = max(rb, m2)
-    print(
-        f"ours (column reader + metrics): {ours['messages']:,.0f} messages in "
-        f"{ours['seconds_total']:.2f} s (read {ours['seconds_read']:.2f} s) = "
-        f"{ours['msgs_per_s']:,.0f} msgs/s, peak RSS {ours['peak_rss_mb']:.0f} MB "
-        f"(columns kept {ours['output_mb']:.0f} MB); IAE1 {ours['iae_joint1']:.4g} rad s"
-    )
-    print(
-        f"rosbags deserialize_cdr per message (sample {args.sample:,}, I/O excluded): "
-        f"{rb:,.0f} msgs/s"
-    )
-    print(f"mcap + mcap_ros2 decoder per message (sample {args.sample:,}): {m2:,.0f} msgs/s")
     ratio = ours["msgs_per_s"] / best
     print(
         f"ratio ours / faster baseline = {ratio:.1f}x (target >= 50x): "

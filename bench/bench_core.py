@@ -51,8 +51,12 @@ class BaselineArm:
         hh = m2 * L1 * L2 * np.sin(q[1])
         cq = np.array([-hh * (2 * dq[0] * dq[1] + dq[1] ** 2), hh * dq[0] ** 2])
         qx = q[0] if self.physical else q[1]
-        G = g * np.array([(self.m1 + m2) * L1 * np.cos(qx) + m2 * L2 * np.cos(q[0] + q[1]),
-                          m2 * L2 * np.cos(q[0] + q[1])])
+        G = g * np.array(
+            [
+                (self.m1 + m2) * L1 * np.cos(qx) + m2 * L2 * np.cos(q[0] + q[1]),
+                m2 * L2 * np.cos(q[0] + q[1]),
+            ]
+        )
         return cq + G
 
     def accel(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -74,8 +78,15 @@ class BaselineRTVSMC:
         self.eps, self.rho, self.tau_max = 0.1, 0.7, 50.0
         self.A: np.ndarray | None = None
 
-    def step(self, t: float, q: np.ndarray, dq: np.ndarray, qd: np.ndarray, dqd: np.ndarray,
-             ddqd: np.ndarray) -> np.ndarray:
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        dq: np.ndarray,
+        qd: np.ndarray,
+        dqd: np.ndarray,
+        ddqd: np.ndarray,
+    ) -> np.ndarray:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise ValueError("non-finite input")
         e1, e2 = q - qd, dq - dqd
@@ -92,16 +103,25 @@ class BaselineRTVSMC:
         gain = minv * (self.d[0] + self.d[1] * np.linalg.norm(q) + self.d[2] * dq @ dq)
         a = np.abs(s)
         sw = np.where(a > self.eps, np.sign(s), np.sign(s) * (a / self.eps) ** self.rho)
-        v = ddqd - self.n * e2 / T - chi * self.n * e1 / T**2 + dz - self.K * s \
+        v = (
+            ddqd
+            - self.n * e2 / T
+            - chi * self.n * e1 / T**2
+            + dz
+            - self.K * s
             - (gain + self.eta) * sw
+        )
         tau = M0 @ v + self.model.h(q, dq)
         return self.tau_max * tau / (np.abs(tau) + self.tau_max)
 
 
 def baseline_reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     a, b = np.exp(-t), np.exp(-4 * t)
-    return (np.array([1.25 - 1.4 * a + 0.35 * b, 1.25 + a + 0.25 * b]),
-            np.array([1.4 * a - 1.4 * b, -a - b]), np.array([-1.4 * a + 5.6 * b, a + 4 * b]))
+    return (
+        np.array([1.25 - 1.4 * a + 0.35 * b, 1.25 + a + 0.25 * b]),
+        np.array([1.4 * a - 1.4 * b, -a - b]),
+        np.array([-1.4 * a + 5.6 * b, a + 4 * b]),
+    )
 
 
 def baseline_run(duration: float) -> tuple[float, np.ndarray]:
@@ -120,8 +140,11 @@ def baseline_run(duration: float) -> tuple[float, np.ndarray]:
         e1[k] = q - qd
         for j in range(n_sub):
             ts = (k * 1_000_000 + j * 100_000) / 1e9
-            d0, dm, d1 = (baseline_disturbance(ts), baseline_disturbance(ts + dt / 2),
-                          baseline_disturbance(ts + dt))
+            d0, dm, d1 = (
+                baseline_disturbance(ts),
+                baseline_disturbance(ts + dt / 2),
+                baseline_disturbance(ts + dt),
+            )
             k1q, k1w = dq, plant.accel(q, dq, tau + d0)
             k2q = dq + dt / 2 * k1w
             k2w = plant.accel(q + dt / 2 * k1q, k2q, tau + dm)
@@ -185,14 +208,28 @@ def child(duration: float) -> dict[str, Any]:
 
         out[f"step_us_{mode}"] = _per_call_us(step, n_calls)
         if mode == "rtvsmc":
-            args = (c._prm, q, dq, qd, dqd, ddqd, c.A, c._K, c._bounds(), c._rate, c._lam,
-                    c._cfgvec, 0.3, 0.0)
-            out["kernel_call_us"] = _per_call_us(lambda a=args: tvsmc_two_link_step(*a),
-                                                 n_calls)
+            args = (
+                c._prm,
+                q,
+                dq,
+                qd,
+                dqd,
+                ddqd,
+                c.A,
+                c._K,
+                c._bounds(),
+                c._rate,
+                c._lam,
+                c._cfgvec,
+                0.3,
+                0.0,
+            )
+            out["kernel_call_us"] = _per_call_us(lambda a=args: tvsmc_two_link_step(*a), n_calls)
     base = BaselineRTVSMC()
     base.step(0.0, q, dq, qd, dqd, ddqd)
-    out["step_us_baseline"] = _per_call_us(lambda: base.step(0.3, q, dq, qd, dqd, ddqd),
-                                           n_calls // 2)
+    out["step_us_baseline"] = _per_call_us(
+        lambda: base.step(0.3, q, dq, qd, dqd, ddqd), n_calls // 2
+    )
     repeat = 5 if JIT_ENABLED else 1
     out["run_s_default"] = _best_wall(lambda: run("rtvsmc", sc), repeat)
     out["run_s_generic"] = _best_wall(lambda: run("rtvsmc", sc, fast=False), repeat)
@@ -213,7 +250,8 @@ def child(duration: float) -> dict[str, Any]:
     prm, x = TwoLinkArm.true_plant().packed, np.array([1.0, 1.5, 0.0, -2.0])
     rk4_two_link(prm, 1.0, x, 0, 100_000, 10, 1.0, 1.0)
     out["plant_rk4_only_s"] = _best_wall(
-        lambda: rk4_two_link(prm, 1.0, x, 0, 100_000, 10 * N, 1.0, 1.0), repeat)
+        lambda: rk4_two_link(prm, 1.0, x, 0, 100_000, 10 * N, 1.0, 1.0), repeat
+    )
     out["n_steps"] = N
     return out
 
@@ -222,8 +260,14 @@ def _spawn(jit: bool, duration: float) -> dict[str, Any]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH", "")) if p)
     env["TVSMC_JIT"] = "1" if jit else "0"
-    res = subprocess.run([sys.executable, __file__, "--child", str(duration)], env=env,
-                         cwd=REPO, capture_output=True, text=True, check=False)
+    res = subprocess.run(
+        [sys.executable, __file__, "--child", str(duration)],
+        env=env,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if res.returncode != 0:
         raise SystemExit(f"bench child failed:\n{res.stderr}")
     return json.loads(res.stdout.splitlines()[-1])
@@ -237,32 +281,44 @@ def report(r: dict[str, Any], scale: float, label: str) -> None:
     for mode in ("rtvsmc", "atvsmc"):
         us = r[f"step_us_{mode}"]
         ok = "ok" if us <= TARGET_STEP_US else "MISSED"
-        print(f"controller step {mode} [µs]{'':13s}{us:12.2f}{b_step:12.2f}"
-              f"{b_step / us:9.1f}x  <= {TARGET_STEP_US:g} {ok}")
-    for key, name in (("run_s_default", "10 s run, simulate() default [s]"),
-                      ("run_s_generic", "10 s run, generic step/advance [s]"),
-                      ("run_s_atvsmc", "10 s run, ATVSMC default [s]")):
+        print(
+            f"controller step {mode} [µs]{'':13s}{us:12.2f}{b_step:12.2f}"
+            f"{b_step / us:9.1f}x  <= {TARGET_STEP_US:g} {ok}"
+        )
+    for key, name in (
+        ("run_s_default", "10 s run, simulate() default [s]"),
+        ("run_s_generic", "10 s run, generic step/advance [s]"),
+        ("run_s_atvsmc", "10 s run, ATVSMC default [s]"),
+    ):
         s = r[key] * scale
         ok = "ok" if s <= TARGET_RUN_S else "MISSED"
         print(f"{name:38s}{s:12.3f}{b_run:12.3f}{b_run / s:9.1f}x  <= {TARGET_RUN_S:g} {ok}")
-    print(f"baseline vs core, max |Δe1| over the run: {r['baseline_max_e1_difference']:.2e} rad "
-          "(same law and plant; not bit-identical: different operation order)")
+    print(
+        f"baseline vs core, max |Δe1| over the run: {r['baseline_max_e1_difference']:.2e} rad "
+        "(same law and plant; not bit-identical: different operation order)"
+    )
     if r["jit"]:
         total = r["run_s_default"]
         ref_s, rk4_s = r["ref_sampling_s"], r["plant_rk4_only_s"]
         rest = max(total - ref_s - rk4_s, 0.0)
-        print(f"where the default 10 s run goes (parts timed separately, best of 5): RK4 "
-              f"plant alone {rk4_s * scale:.3f} s ({100 * rk4_s / total:.0f} %: 40 "
-              f"accelerations + 30 sin/cos per ms), reference sampling in Python "
-              f"{ref_s * scale:.3f} s ({100 * ref_s / total:.0f} %), compiled controller + "
-              f"recording (by difference) {rest * scale:.3f} s ({100 * rest / total:.0f} %)")
+        print(
+            f"where the default 10 s run goes (parts timed separately, best of 5): RK4 "
+            f"plant alone {rk4_s * scale:.3f} s ({100 * rk4_s / total:.0f} %: 40 "
+            f"accelerations + 30 sin/cos per ms), reference sampling in Python "
+            f"{ref_s * scale:.3f} s ({100 * ref_s / total:.0f} %), compiled controller + "
+            f"recording (by difference) {rest * scale:.3f} s ({100 * rest / total:.0f} %)"
+        )
         k = r["kernel_call_us"]
-        print(f"where a controller step goes: the compiled kernel call {k:.2f} µs "
-              f"({100 * k / r['step_us_rtvsmc']:.0f} %, mostly numba's argument unboxing of 14 "
-              "arguments), the rest is Python: argument checks, the ControllerOutput, dict")
+        print(
+            f"where a controller step goes: the compiled kernel call {k:.2f} µs "
+            f"({100 * k / r['step_us_rtvsmc']:.0f} %, mostly numba's argument unboxing of 14 "
+            "arguments), the rest is Python: argument checks, the ControllerOutput, dict"
+        )
     else:
-        print("without numba every kernel runs as plain Python on scalars: the RK4 plant "
-              "(10 substeps x 4 stages per ms) bounds the run; use numba for the targets")
+        print(
+            "without numba every kernel runs as plain Python on scalars: the RK4 plant "
+            "(10 substeps x 4 stages per ms) bounds the run; use numba for the targets"
+        )
 
 
 def main() -> None:
@@ -275,9 +331,11 @@ def main() -> None:
         return
     duration = 2.0 if args.quick else 10.0
     scale = 10.0 / duration
-    print(f"bench_core: paper scenario, RTVSMC, RK4 1e-4 s, 1 kHz control; "
-          f"{'2 s runs x5' if args.quick else '10 s runs'}; best of repeats; "
-          f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
+    print(
+        f"bench_core: paper scenario, RTVSMC, RK4 1e-4 s, 1 kHz control; "
+        f"{'2 s runs x5' if args.quick else '10 s runs'}; best of repeats; "
+        f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}"
+    )
     with_jit = _spawn(True, duration)
     report(with_jit, scale, "with numba")
     no_jit = _spawn(False, min(duration, 2.0))

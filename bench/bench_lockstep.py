@@ -25,7 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", "218")
 os.environ["PYTHONPATH"] = os.pathsep.join(
-    p for p in (str(REPO), os.environ.get("PYTHONPATH", "")) if p)
+    p for p in (str(REPO), os.environ.get("PYTHONPATH", "")) if p
+)
 sys.path.insert(0, str(REPO))
 
 from tvsmc_ros.graph import Graph, write_params  # noqa: E402
@@ -74,14 +75,19 @@ def ping_pong(round_trips: int) -> float:
     node = rclpy.create_node("bench_ping")
     pub = node.create_publisher(JointState, PING, STREAM_QOS)
     got = [0]
-    node.create_subscription(Float64MultiArray, PONG, lambda m: got.__setitem__(0, got[0] + 1),
-                             STREAM_QOS)
+    node.create_subscription(
+        Float64MultiArray, PONG, lambda m: got.__setitem__(0, got[0] + 1), STREAM_QOS
+    )
     executor = make_executor()
     executor.add_node(node)
 
     def send(k: int) -> None:
-        msg = JointState(name=["joint1", "joint2"], position=[1.0, float(k)],
-                         velocity=[0.0, 0.0], effort=[0.0, 0.0])
+        msg = JointState(
+            name=["joint1", "joint2"],
+            position=[1.0, float(k)],
+            velocity=[0.0, 0.0],
+            effort=[0.0, 0.0],
+        )
         msg.header.stamp.nanosec = k
         pub.publish(msg)
 
@@ -100,6 +106,9 @@ def ping_pong(round_trips: int) -> float:
         while got[0] <= k:
             executor.spin_once(timeout_sec=0.5)
     rate = round_trips / (time.monotonic() - t0)
+    end = time.monotonic() + 0.3  # let the last answer settle before stopping the child
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
     child.send_signal(2)
     child.wait(10)
     node.destroy_node()
@@ -136,12 +145,17 @@ def main() -> int:
     for i in range(args.repeat):
         raw.append(ping_pong(args.round_trips))
         closed.append(graph_rate(args.duration))
-        print(f"run {i + 1}: raw ping-pong {raw[-1]:8.0f} round trips/s | "
-              f"lockstep graph {closed[-1]:8.0f} steps/s", flush=True)
+        print(
+            f"run {i + 1}: raw ping-pong {raw[-1]:8.0f} round trips/s | "
+            f"lockstep graph {closed[-1]:8.0f} steps/s",
+            flush=True,
+        )
     best_raw, best_graph = max(raw), max(closed)
     print(f"raw ping-pong (best of {args.repeat}): {best_raw:.0f} round trips/s")
-    print(f"lockstep graph (best of {args.repeat}): {best_graph:.0f} steps/s "
-          f"= {best_graph / 1000.0:.2f}x real time at 1 kHz (target >= 2x)")
+    print(
+        f"lockstep graph (best of {args.repeat}): {best_graph:.0f} steps/s "
+        f"= {best_graph / 1000.0:.2f}x real time at 1 kHz (target >= 2x)"
+    )
     print(f"ratio graph / raw ping-pong: {best_graph / best_raw:.1%} (target >= 70 %)")
     return 0
 

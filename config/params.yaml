@@ -18,6 +18,7 @@ plant:
     initial_dq: [0.0, -2.0]      # [rad/s]
     duration: 0.0                # [s], 0 = forever
     exit_on_done: true
+    wait_for_start: false        # true: step 0 only after a /plant/start (std_srvs/Trigger) call
     command_timeout: 0.05        # realtime: zero torque when the held command is older [s]
     resend_timeout: 0.5          # lockstep: re-send an unanswered sample after [wall s]
 

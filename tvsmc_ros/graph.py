@@ -72,12 +72,21 @@ def realtime_overrides(**extra: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 def node_command(
-    name: str, params_file: str | os.PathLike[str], extra: Sequence[str] = (),
+    name: str,
+    params_file: str | os.PathLike[str],
+    extra: Sequence[str] = (),
     python: str = sys.executable,
 ) -> list[str]:
     """argv of one node process."""
-    return [python, "-m", f"tvsmc_ros.nodes.{name}", "--ros-args", "--params-file",
-            str(params_file), *extra]
+    return [
+        python,
+        "-m",
+        f"tvsmc_ros.nodes.{name}",
+        "--ros-args",
+        "--params-file",
+        str(params_file),
+        *extra,
+    ]
 
 
 class Graph:
@@ -96,6 +105,9 @@ class Graph:
         node -> extra ``--ros-args`` arguments (e.g. ``["-p", "duration:=3.0"]``).
     log_dir : path, optional
         Where ``<node>.log`` files go (default: a new temporary directory).
+    isolate : bool
+        Start every node in its own session (a terminal's Ctrl-C reaches only this process,
+        which then stops the nodes in order with :meth:`stop`).
     """
 
     def __init__(
@@ -107,8 +119,10 @@ class Graph:
         extra_args: Mapping[str, Sequence[str]] | None = None,
         log_dir: str | os.PathLike[str] | None = None,
         python: str = sys.executable,
+        isolate: bool = False,
     ) -> None:
         self.params_file = Path(params_file)
+        self.isolate = isolate
         self.env = dict(env if env is not None else os.environ)
         self.nodes = tuple(nodes)
         self.extra_args = {k: list(v) for k, v in (extra_args or {}).items()}
@@ -125,7 +139,10 @@ class Graph:
             self._logs[name] = log
             self.procs[name] = subprocess.Popen(
                 node_command(name, self.params_file, self.extra_args.get(name, ()), self.python),
-                env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                env=self.env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=self.isolate,
             )
         return self
 

@@ -80,3 +80,21 @@ def test_custom_topic_names_and_missing_topics(exp, tmp_path) -> None:
         load_series(bag)
     s = load_series(bag, TopicNames(joint_states="/arm/js"))
     assert np.array_equal(s.q, exp.q)
+
+
+def test_gravity_form_from_metadata_custom_data(exp, tmp_path) -> None:
+    from bag_factory import TS
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    path = tmp_path / "g"
+    w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    w.set_custom_data("gravity_form", "printed")
+    w.open()
+    msgs = experiment_messages(exp)[:40]
+    conns = {}
+    for topic, typ, log, msg in msgs:
+        if topic not in conns:
+            conns[topic] = w.add_connection(topic, typ, typestore=TS)
+        w.write(conns[topic], log, TS.serialize_cdr(msg, typ))
+    w.close()
+    assert load_series(path).labels == {"gravity": "printed"}

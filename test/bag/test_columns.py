@@ -192,3 +192,12 @@ def test_joint_name_change_is_refused() -> None:
     sink = _JointStateSink("/joint_states")
     with pytest.raises(BagError, match="joint names changed"):
         decode_spans(JOINT_STATE, buf, spans, "test", sink)
+
+
+def test_trajectory_without_points_keeps_nothing() -> None:
+    blobs = [bytes(TS.serialize_cdr(trajectory(k * 1000, ["a"], []), JT)) for k in range(3)]
+    buf, spans = _chunk(blobs, [0, 1, 2])
+    sink = _TrajectorySink("/reference")
+    decode_spans(TRAJECTORY, buf, spans, "test", sink)
+    cols = sink.finish()
+    assert cols.stamp_ns.size == 0 and cols.window_stamp_ns.tolist() == [0, 1000, 2000]

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from tvsmc_ros.core.integrators import rk4_two_link
@@ -102,18 +102,20 @@ def test_gravity_forms_differ_only_in_g1() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(angles, angles, rates, rates)
+@example(0.0, 1.5, 5.0, 4.0)  # once failed an absolute 1e-7 tolerance (FD error 1e-7 at 430)
 def test_coriolis_is_the_christoffel_term_of_M(q1: float, q2: float, w1: float,
                                                w2: float) -> None:
     arm = TwoLinkArm.true_plant()
     q, dq = np.array([q1, q2]), np.array([w1, w2])
     C = _christoffel_C(arm, q, dq)
-    np.testing.assert_allclose(C @ dq, arm.coriolis(q, dq), atol=1e-7)
+    tol = 1e-8 * (1.0 + dq @ dq)  # central differences (step 1e-6): ~1e-10 per unit of q̇²
+    np.testing.assert_allclose(C @ dq, arm.coriolis(q, dq), atol=tol)
     # Ṁ - 2C is skew-symmetric (the property the Lyapunov proofs use)
     Mdot = sum(_dM(arm, q, k) * dq[k] for k in range(2))
     N = Mdot - 2 * C
-    np.testing.assert_allclose(N + N.T, np.zeros((2, 2)), atol=1e-7)
+    np.testing.assert_allclose(N + N.T, np.zeros((2, 2)), atol=tol)
     # and in the form that only needs C q̇: q̇ᵀ Ṁ q̇ = 2 q̇ᵀ C q̇
-    assert dq @ Mdot @ dq == pytest.approx(2 * dq @ arm.coriolis(q, dq), abs=1e-7)
+    assert dq @ Mdot @ dq == pytest.approx(2 * dq @ arm.coriolis(q, dq), abs=tol)
 
 
 def test_a_wrong_coriolis_sign_would_fail_the_skew_check() -> None:

@@ -43,15 +43,16 @@ class Probe:
         self.executor = make_executor()
         self.executor.add_node(self.node)
         if states:
-            self.node.create_subscription(JointState, "/joint_states", self._on_state,
-                                          STREAM_QOS)
-        self.node.create_subscription(Float64MultiArray, "/tvsmc/diagnostics", self._on_diag,
-                                      STREAM_QOS)
+            self.node.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS)
+        self.node.create_subscription(
+            Float64MultiArray, "/tvsmc/diagnostics", self._on_diag, STREAM_QOS
+        )
 
     def _on_state(self, msg: JointState) -> None:
         t = time_to_ns(msg.header.stamp)
         self.data.states.setdefault(
-            t, (np.array(msg.position), np.array(msg.velocity), np.array(msg.effort)))
+            t, (np.array(msg.position), np.array(msg.velocity), np.array(msg.effort))
+        )
 
     def _on_diag(self, msg: Float64MultiArray) -> None:
         t, rows = read_diagnostics(msg)
@@ -78,21 +79,24 @@ class Probe:
         finally:
             self.node.destroy_client(client)
 
-    def set_parameters(self, node: str, params: dict[str, Any],
-                       atomic: bool = False) -> list[SetParametersResult]:
+    def set_parameters(
+        self, node: str, params: dict[str, Any], atomic: bool = False
+    ) -> list[SetParametersResult]:
         """Set parameters through ``/<node>/set_parameters[_atomically]`` (like ros2 param set)."""
         msgs = [parameter_msg(k, v) for k, v in params.items()]
         if atomic:
             req = SetParametersAtomically.Request(parameters=msgs)
-            return [self.call(SetParametersAtomically, f"/{node}/set_parameters_atomically",
-                              req).result]
+            return [
+                self.call(SetParametersAtomically, f"/{node}/set_parameters_atomically", req).result
+            ]
         req = SetParameters.Request(parameters=msgs)
         return list(self.call(SetParameters, f"/{node}/set_parameters", req).results)
 
     def get_parameters(self, node: str, names: Sequence[str]) -> dict[str, Any]:
         """Current values through ``/<node>/get_parameters``."""
-        resp = self.call(GetParameters, f"/{node}/get_parameters",
-                         GetParameters.Request(names=list(names)))
+        resp = self.call(
+            GetParameters, f"/{node}/get_parameters", GetParameters.Request(names=list(names))
+        )
         return {n: parameter_value(v) for n, v in zip(names, resp.values, strict=True)}
 
     def list_parameters(self, node: str) -> list[str]:
@@ -140,8 +144,12 @@ def parameter_value(v: ParameterValue) -> Any:
     }[v.type]()
 
 
-def start_graph(tmp: Path, env: dict[str, str], overrides: dict[str, dict[str, Any]],
-                nodes: Sequence[str] = ("plant", "trajectory", "controller")) -> Graph:
+def start_graph(
+    tmp: Path,
+    env: dict[str, str],
+    overrides: dict[str, dict[str, Any]],
+    nodes: Sequence[str] = ("plant", "trajectory", "controller"),
+) -> Graph:
     """Write a params file with ``overrides`` under ``tmp`` and start the node processes."""
     params = write_params(tmp / "params.yaml", overrides)
     return Graph(params, env=env, nodes=nodes, log_dir=tmp / "logs").start()

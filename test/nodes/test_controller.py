@@ -39,8 +39,19 @@ INVALID = [
     ({"tf": 2.0, "eta": -1.0}, True, "eta"),
     ({"ctpd.Kp": [-1.0]}, False, "ctpd.Kp"),
 ]
-WATCHED = ["tf", "K", "p", "n", "eta", "rho", "tau_max", "mode", "saturation", "switching",
-           "ctpd.Kp"]
+WATCHED = [
+    "tf",
+    "K",
+    "p",
+    "n",
+    "eta",
+    "rho",
+    "tau_max",
+    "mode",
+    "saturation",
+    "switching",
+    "ctpd.Kp",
+]
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +71,8 @@ def _latest(probe: Probe) -> int:
 def _wait_stamp(graph, t_ns: int, timeout: float = 60.0) -> None:
     g, probe = graph
     assert probe.spin_until(lambda: _latest(probe) >= t_ns, timeout), (
-        f"diagnostics never reached t={t_ns} ns (latest {_latest(probe)})\n" + logs(g))
+        f"diagnostics never reached t={t_ns} ns (latest {_latest(probe)})\n" + logs(g)
+    )
 
 
 def _rearm_after(probe: Probe, t_ns: int) -> int:
@@ -144,8 +156,11 @@ def test_switch_to_atvsmc_is_bumpless_and_estimates_are_carried_back(graph):
     # Normal step-to-step change: the largest over 200 steps on each side of the switch. The
     # 100 Hz disturbance makes it periodic, so the switch step may tie with it: 10 % margin
     # (re-arming to s = 0 instead gives 1.3-4 N m against about 0.3 N m here).
-    around = [t for t in range(t_sw - 200 * H_NS, t_sw + 201 * H_NS, H_NS)
-              if t != t_sw and t in taus and t - H_NS in taus]
+    around = [
+        t
+        for t in range(t_sw - 200 * H_NS, t_sw + 201 * H_NS, H_NS)
+        if t != t_sw and t in taus and t - H_NS in taus
+    ]
     assert len(around) > 300
     normal = max(float(np.max(np.abs(taus[t] - taus[t - H_NS]))) for t in around)
     jump = float(np.max(np.abs(taus[t_sw] - taus[t_sw - H_NS])))

@@ -49,7 +49,8 @@ def _lockstep_run(tmp: Path, env: dict[str, str], check_params: bool = False) ->
         codes = graph.stop()
         probe.close()
     assert codes["plant"] == 0 and codes["trajectory"] == 0 and codes["controller"] == 0, (
-        f"exit codes {codes}\n" + logs(graph))
+        f"exit codes {codes}\n" + logs(graph)
+    )
     return probe.data, declared, graph
 
 
@@ -102,8 +103,24 @@ def test_diagnostics_fields_match_the_architecture(runs, offline):
     data = runs[0][0]
     t_ns = sorted(data.diags)[10]
     rows = data.diags[t_ns]
-    for name in ("e1", "e2", "s", "z", "tau_unsat", "tau_cmd", "saturated", "t_manoeuvre",
-                 "tf", "tau_max", "delta", "d0", "d1", "d2", "rejected_inputs", "safe_hold"):
+    for name in (
+        "e1",
+        "e2",
+        "s",
+        "z",
+        "tau_unsat",
+        "tau_cmd",
+        "saturated",
+        "t_manoeuvre",
+        "tf",
+        "tau_max",
+        "delta",
+        "d0",
+        "d1",
+        "d2",
+        "rejected_inputs",
+        "safe_hold",
+    ):
         assert name in rows, f"diagnostics lack {name}"
     k = t_ns // H_NS
     assert np.array_equal(rows["tau_cmd"], offline.tau_cmd[k])
@@ -123,8 +140,9 @@ def test_two_lockstep_runs_are_bit_identical(runs):
 
 def test_params_yaml_declares_exactly_the_node_parameters(runs):
     declared = runs[0][1]
-    yaml_params = {node: _flatten(sec["ros__parameters"]) for node, sec in
-                   load_params(DEFAULT_PARAMS).items()}
+    yaml_params = {
+        node: _flatten(sec["ros__parameters"]) for node, sec in load_params(DEFAULT_PARAMS).items()
+    }
     assert set(yaml_params) == set(NODES)
     for node, names in declared.items():
         ours = set(names) - {"use_sim_time", "start_type_description_service"}
@@ -138,16 +156,21 @@ def test_plant_parameters_match_params_yaml(rclpy_context, ros_env, tmp_path):
     probe = Probe("test_probe_params")
     try:
         names = set(probe.list_parameters("plant"))
-        values = probe.get_parameters("plant", ["effort_limit", "disturbance.scale",
-                                                "joint_names", "use_sim_time"])
+        values = probe.get_parameters(
+            "plant", ["effort_limit", "disturbance.scale", "joint_names", "use_sim_time"]
+        )
     finally:
         codes = graph.stop()
         probe.close()
     assert codes["plant"] == 0, logs(graph)
     yaml_names = _flatten(load_params(DEFAULT_PARAMS)["plant"]["ros__parameters"])
     assert names - {"start_type_description_service"} == yaml_names
-    assert values == {"effort_limit": 50.0, "disturbance.scale": 1.0,
-                      "joint_names": ["joint1", "joint2"], "use_sim_time": True}
+    assert values == {
+        "effort_limit": 50.0,
+        "disturbance.scale": 1.0,
+        "joint_names": ["joint1", "joint2"],
+        "use_sim_time": True,
+    }
 
 
 def test_launch_file_compiles_and_names_the_params_file():

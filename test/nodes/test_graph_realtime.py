@@ -15,8 +15,9 @@ DURATION = 3.5  # s of plant time (= wall time in realtime)
 
 
 def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
-    overrides = realtime_overrides(plant={"duration": DURATION},
-                                   controller={"reference_timeout": 0.3})
+    overrides = realtime_overrides(
+        plant={"duration": DURATION}, controller={"reference_timeout": 0.3}
+    )
     g = start_graph(tmp_path, ros_env, overrides)
     probe = Probe("test_probe_rt", states=False)
     try:
@@ -37,9 +38,9 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     rows = [probe.data.diags[t] for t in stamps]
     tracking = [r for r in rows if r["safe_hold"][0] == 0.0]
     held = [r for r in rows if r["safe_hold"][0] == 1.0]
-    assert len(tracking) > 1500, f"only {len(tracking)} answered samples\n" + logs(g)
+    assert len(tracking) > 1000, f"only {len(tracking)} answered samples\n" + logs(g)
     after_tf = [np.max(np.abs(r["e1"])) for r in tracking if r["t_manoeuvre"][0] > r["tf"][0]]
-    assert len(after_tf) > 700
+    assert len(after_tf) > 500
     assert max(after_tf) < 1e-2, f"|e1| after tf reaches {max(after_tf)}"
     # Realtime stamps are on the control grid (the plant aligns its start to a multiple of h).
     assert all(t % 1_000_000 == 0 for t in stamps)

@@ -33,14 +33,15 @@ def test_lockstep_protocol(plant):
     g, probe = plant
     arrivals: list[int] = []
     probe.node.create_subscription(  # every arrival, duplicates included
-        JointState, "/joint_states",
+        JointState,
+        "/joint_states",
         lambda m: arrivals.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
-        STREAM_QOS)
+        STREAM_QOS,
+    )
     # 1. Our state subscription alone is not a controller: the plant publishes nothing.
     probe.spin_until(lambda: False, timeout=1.5)
     assert arrivals == [], "plant published before the controller's endpoints matched"
-    pub = probe.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
-                                      STREAM_QOS)
+    pub = probe.node.create_publisher(Float64MultiArray, "/effort_controller/commands", STREAM_QOS)
     assert probe.spin_until(lambda: 0 in probe.data.states, timeout=20.0), logs(g)
     q0, dq0, effort0 = probe.data.states[0]
     assert q0.tolist() == [1.0, 1.5] and dq0.tolist() == [0.0, -2.0]
@@ -78,14 +79,69 @@ def test_lockstep_protocol(plant):
 
 def test_sigint_exits_zero(plant):
     g, probe = plant
-    time.sleep(1.0)
+    end = time.monotonic() + 30.0
+    while "waiting for the controller" not in g.log("plant") and time.monotonic() < end:
+        time.sleep(0.05)  # SIGINT once the node is up (not while Python imports numba)
     codes = g.stop()
     assert codes == {"plant": 0}, logs(g)
 
 
 def test_bad_parameter_is_refused_at_startup(rclpy_context, ros_env, tmp_path):
-    g = start_graph(tmp_path, ros_env, {"plant": {"integration_step": 0.0003}},
-                    nodes=("plant",))
+    g = start_graph(tmp_path, ros_env, {"plant": {"integration_step": 0.0003}}, nodes=("plant",))
     code = g.wait("plant", timeout=20.0)
     g.stop()
     assert code == 2 and "must divide control_period" in g.log("plant"), g.log("plant")
+
+
+def test_wait_for_start_holds_step_zero_until_the_start_service(rclpy_context, ros_env, tmp_path):
+    from std_srvs.srv import Trigger
+
+    g = start_graph(tmp_path, ros_env, {"plant": {"wait_for_start": True}}, nodes=("plant",))
+    probe = Probe("test_probe_start")
+    try:
+        probe.node.create_publisher(Float64MultiArray, "/effort_controller/commands", STREAM_QOS)
+        probe.spin_until(lambda: "waiting for the controller" in g.log("plant"), timeout=30.0)
+        probe.spin_until(lambda: False, timeout=1.0)
+        assert probe.data.states == {}, "step 0 before the start call"
+        resp = probe.call(Trigger, "/plant/start", Trigger.Request())
+        assert resp.success, resp.message
+        assert probe.spin_until(lambda: 0 in probe.data.states, timeout=10.0), logs(g)
+    finally:
+        codes = g.stop()
+        probe.close()
+    assert codes == {"plant": 0}, logs(g)
+
+
+def test_realtime_holds_a_command_then_zeroes_it_when_stale(rclpy_context, ros_env, tmp_path):
+    from tvsmc_ros.graph import realtime_overrides
+
+    overrides = realtime_overrides(plant={"command_timeout": 0.05, "duration": 0.0})
+    g = start_graph(tmp_path, ros_env, {"plant": overrides["plant"]}, nodes=("plant",))
+    probe = Probe("test_probe_rt_plant")
+    try:
+        pub = probe.node.create_publisher(
+            Float64MultiArray, "/effort_controller/commands", STREAM_QOS
+        )
+        assert probe.spin_until(lambda: len(probe.data.states) > 20, timeout=30.0), logs(g)
+        stamps = sorted(probe.data.states)
+        assert all(b - a >= H_NS for a, b in zip(stamps, stamps[1:], strict=False))
+        assert all(t % H_NS == 0 for t in stamps)
+        latest = stamps[-1]
+        pub.publish(command(latest, np.array([5.0, -5.0])))
+        pub.publish(command(latest, np.array([math.nan, 0.0])))  # refused, not held
+        held = lambda: any(  # noqa: E731
+            np.array_equal(e, [5.0, -5.0]) for t, (_, _, e) in probe.data.states.items()
+        )
+        assert probe.spin_until(held, timeout=5.0), "the command was never applied"
+        t_applied = min(
+            t for t, (_, _, e) in probe.data.states.items() if np.array_equal(e, [5.0, -5.0])
+        )
+        # No more commands: 50 ms after the command's stamp the torque is zero again.
+        probe.spin_until(lambda: max(probe.data.states) > t_applied + 200 * H_NS, timeout=5.0)
+        late = [e for t, (_, _, e) in probe.data.states.items() if t > latest + 60 * H_NS]
+        assert late and all(np.array_equal(e, [0.0, 0.0]) for e in late)
+    finally:
+        codes = g.stop()
+        probe.close()
+    assert codes == {"plant": 0}, logs(g)
+    assert "command refused" in g.log("plant")

@@ -47,6 +47,7 @@ def test_paper_windows_follow_the_clock(rclpy_context, ros_env, tmp_path):
                 clock.publish(Clock(clock=ns_to_time(t_ns)))
                 probe.spin_until(lambda: False, 0.02)
                 return len(got) >= want
+
             assert probe.spin_until(done, timeout=10.0), f"no window after clock {t_ns}"
 
         tick(50 * H_NS, 1)
@@ -64,11 +65,18 @@ def test_paper_windows_follow_the_clock(rclpy_context, ros_env, tmp_path):
 
 
 def test_sinusoid_profile_options(rclpy_context, ros_env, tmp_path):
-    opts = {"offset": [0.5, 1.0], "amplitude": [0.2, 0.1], "frequency": [1.0, 2.0],
-            "phase": [0.0, 0.5]}
-    g = start_graph(tmp_path, ros_env, {"trajectory": {"profile": "sinusoid", "sinusoid": opts,
-                                                       "preview_points": 50}},
-                    nodes=("trajectory",))
+    opts = {
+        "offset": [0.5, 1.0],
+        "amplitude": [0.2, 0.1],
+        "frequency": [1.0, 2.0],
+        "phase": [0.0, 0.5],
+    }
+    g = start_graph(
+        tmp_path,
+        ros_env,
+        {"trajectory": {"profile": "sinusoid", "sinusoid": opts, "preview_points": 50}},
+        nodes=("trajectory",),
+    )
     probe = Probe("test_probe_traj2")
     try:
         got = _windows(probe)
@@ -81,8 +89,7 @@ def test_sinusoid_profile_options(rclpy_context, ros_env, tmp_path):
 
 
 def test_unknown_profile_is_refused(rclpy_context, ros_env, tmp_path):
-    g = start_graph(tmp_path, ros_env, {"trajectory": {"profile": "spiral"}},
-                    nodes=("trajectory",))
+    g = start_graph(tmp_path, ros_env, {"trajectory": {"profile": "spiral"}}, nodes=("trajectory",))
     code = g.wait("trajectory", timeout=20.0)
     g.stop()
     assert code == 2 and "profile='spiral' refused" in g.log("trajectory"), g.log("trajectory")

@@ -22,8 +22,7 @@ def test_figures_are_written_with_labelled_axes(tmp_path: Path) -> None:
     batch = sample_runs(SweepSpec(n_runs=5, duration=0.3, seed=1))
     results = {m: simulate_batch(batch, m, tf=0.2) for m in ("rtvsmc", "ctpd")}
     paths = write_plots(results, tmp_path / "fig", "test")
-    assert [p.name for p in paths] == ["iae_ecdf.png", "iae_hist.png",
-                                       "error_after_tf_ecdf.png"]
+    assert [p.name for p in paths] == ["iae_ecdf.png", "iae_hist.png", "error_after_tf_ecdf.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
     fig = iae_ecdf_figure(results, "t")

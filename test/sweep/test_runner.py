@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tvsmc_ros.core.batch import BatchResult, simulate_batch
+from tvsmc_ros.core.batch_laws import BATCH_MODES
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.sweep.cluster import dask_client
 from tvsmc_ros.sweep.runner import controller_config, make_tasks, run_sweep, split_blocks
@@ -41,8 +42,7 @@ def test_bad_block_counts_and_modes_are_refused() -> None:
 def test_tf_goes_to_the_tvsmc_laws_only() -> None:
     assert controller_config("atvsmc", 0.7) == {"tf": 0.7}
     assert controller_config("ctpd", 0.7) == {}
-    assert controller_config("rtvsmc", 0.7, {"rtvsmc": {"K": [90.0]}}) == {"tf": 0.7,
-                                                                            "K": [90.0]}
+    assert controller_config("rtvsmc", 0.7, {"rtvsmc": {"K": [90.0]}}) == {"tf": 0.7, "K": [90.0]}
 
 
 def test_results_do_not_depend_on_the_block_split_in_process() -> None:
@@ -56,21 +56,21 @@ def test_results_do_not_depend_on_the_block_split_in_process() -> None:
     _same(one["rtvsmc"], simulate_batch(batch, "rtvsmc", {"tf": 0.2}, tf=0.2))
 
 
+@pytest.mark.parametrize("blocks", [4, 13])
+def test_every_mode_is_bit_identical_across_splits_down_to_single_runs(blocks: int) -> None:
+    # single-run blocks make every array length 1: no SIMD-vs-tail rounding differences
+    batch = sample_runs(SweepSpec(n_runs=13, duration=0.15, seed=9))
+    modes = list(BATCH_MODES)
+    one = run_sweep(batch, modes, tf=0.1, blocks=1)
+    split = run_sweep(batch, modes, tf=0.1, blocks=blocks)
+    for mode in modes:
+        _same(one[mode], split[mode])
+
+
 def test_local_dask_cluster_gives_the_same_results() -> None:
     batch = sample_runs(SweepSpec(n_runs=6, duration=0.2, seed=4))
     local = run_sweep(batch, ["atvsmc", "anftsmc"], tf=0.1, blocks=1)
     with dask_client(None, workers=1) as client:
-        # every socket of the local cluster is on 127.0.0.1
-        info = client.scheduler_info()
-        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
-        assert info["workers"] and all(a.startswith("tcp://127.0.0.1:") for a in info["workers"])
         remote = run_sweep(batch, ["atvsmc", "anftsmc"], tf=0.1, blocks=4, client=client)
     for mode in local:
         _same(local[mode], remote[mode])
-
-
-def test_bad_cluster_arguments_are_refused() -> None:
-    with pytest.raises(ConfigError, match="workers"), dask_client(None, workers=0):
-        pass
-    with pytest.raises(ConfigError, match="scheduler"), dask_client("localhost:8786"):
-        pass

@@ -13,14 +13,21 @@ NOMINAL = TwoLinkParams().as_array()
 
 
 def test_samples_stay_in_their_ranges_and_fill_them() -> None:
-    spec = SweepSpec(n_runs=4000, mass_uncertainty=30.0, disturbance_range=(0.5, 1.5),
-                     q0_spread=0.2, dq0_spread=0.4, seed=3)
+    spec = SweepSpec(
+        n_runs=4000,
+        mass_uncertainty=30.0,
+        disturbance_range=(0.5, 1.5),
+        q0_spread=0.2,
+        dq0_spread=0.4,
+        seed=3,
+    )
     b = sample_runs(spec)
     ratio = b.params[:, [0, 1, 4, 5]] / NOMINAL[[0, 1, 4, 5]]
     assert ratio.min() >= 0.7 and ratio.max() <= 1.3
     assert ratio.min() < 0.71 and ratio.max() > 1.29  # the whole ±30 % band is used
-    np.testing.assert_array_equal(b.params[:, [2, 3, 6, 7]],
-                                  np.tile(NOMINAL[[2, 3, 6, 7]], (4000, 1)))
+    np.testing.assert_array_equal(
+        b.params[:, [2, 3, 6, 7]], np.tile(NOMINAL[[2, 3, 6, 7]], (4000, 1))
+    )
     assert 0.5 <= b.dist_scale.min() < 0.51 and 1.49 < b.dist_scale.max() <= 1.5
     dq = b.q0 - np.array(PAPER_Q0)
     assert np.abs(dq).max() <= 0.2 and np.abs(dq).max() > 0.199
@@ -49,24 +56,34 @@ def test_same_seed_same_runs_other_seed_other_runs() -> None:
 
 
 def test_zero_uncertainty_is_the_nominal_plant_and_start() -> None:
-    b = sample_runs(SweepSpec(n_runs=3, mass_uncertainty=0.0, disturbance_range=(1.0, 1.0),
-                              q0_spread=0.0, dq0_spread=0.0))
+    b = sample_runs(
+        SweepSpec(
+            n_runs=3,
+            mass_uncertainty=0.0,
+            disturbance_range=(1.0, 1.0),
+            q0_spread=0.0,
+            dq0_spread=0.0,
+        )
+    )
     np.testing.assert_array_equal(b.params, np.tile(NOMINAL, (3, 1)))
     np.testing.assert_array_equal(b.dist_scale, [1.0, 1.0, 1.0])
     np.testing.assert_array_equal(b.q0, np.tile(PAPER_Q0, (3, 1)))
 
 
-@pytest.mark.parametrize(("kw", "match"), [
-    ({"n_runs": 0}, "n_runs"),
-    ({"mass_uncertainty": 100.0}, "mass_uncertainty"),
-    ({"mass_uncertainty": -1.0}, "mass_uncertainty"),
-    ({"disturbance_range": (2.0, 1.0)}, "lo <= hi"),
-    ({"disturbance_range": (-1.0, 1.0)}, "disturbance_range"),
-    ({"q0_spread": -0.1}, "q0_spread"),
-    ({"seed": -1}, "seed"),
-    ({"duration": 0.0}, "duration"),
-    ({"gravity_form": "upside"}, "gravity_form"),
-])
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"n_runs": 0}, "n_runs"),
+        ({"mass_uncertainty": 100.0}, "mass_uncertainty"),
+        ({"mass_uncertainty": -1.0}, "mass_uncertainty"),
+        ({"disturbance_range": (2.0, 1.0)}, "lo <= hi"),
+        ({"disturbance_range": (-1.0, 1.0)}, "disturbance_range"),
+        ({"q0_spread": -0.1}, "q0_spread"),
+        ({"seed": -1}, "seed"),
+        ({"duration": 0.0}, "duration"),
+        ({"gravity_form": "upside"}, "gravity_form"),
+    ],
+)
 def test_bad_specs_are_refused(kw: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         SweepSpec(**kw)

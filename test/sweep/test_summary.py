@@ -16,22 +16,31 @@ def _result(iae: list[float], max_after: list[float], diverged: list[bool]) -> B
     R = len(iae)
     a = np.array(iae)
     return BatchResult(
-        mode="rtvsmc", tf=1.0, tol=0.01, iae=np.stack([a, 2 * a], axis=1), isv=np.ones((R, 2)),
+        mode="rtvsmc",
+        tf=1.0,
+        tol=0.01,
+        iae=np.stack([a, 2 * a], axis=1),
+        iae_after_tf=np.stack([a, a], axis=1) / 10,
+        isv=np.ones((R, 2)),
         max_e1_after_tf=np.stack([np.array(max_after)] * 2, axis=1),
-        settle_time=np.where(diverged, np.nan, 0.5), peak_tau=np.full((R, 2), 50.0),
-        e1_final=np.zeros((R, 2)), diverged=np.array(diverged),
+        settle_time=np.where(diverged, np.nan, 0.5),
+        peak_tau=np.full((R, 2), 50.0),
+        e1_final=np.zeros((R, 2)),
+        diverged=np.array(diverged),
         diverged_at=np.where(diverged, 0.1, np.nan),
     )
 
 
 def test_counts_and_fraction() -> None:
-    r = _result([1.0, 2.0, 3.0, math.inf], [0.001, 0.02, 0.005, math.inf],
-                [False, False, False, True])
+    r = _result(
+        [1.0, 2.0, 3.0, math.inf], [0.001, 0.02, 0.005, math.inf], [False, False, False, True]
+    )
     s = controller_summary(r)
     assert s["n_runs"] == 4 and s["n_met_tf"] == 2 and s["fraction_met_tf"] == 0.5
     assert s["n_diverged"] == 1 and s["n_never_settled"] == 1
     assert s["iae_total"]["q0"] == 3.0 and s["iae_total"]["q100"] is None  # 3 × 1.0; inf
     assert s["iae_joint2"]["q50"] == pytest.approx(5.0)  # median of 2, 4, 6, inf
+    assert s["iae_after_tf_total"]["q0"] == pytest.approx(0.2)
     lo, hi = s["fraction_met_tf_ci95"]
     assert lo < 0.5 < hi
 
@@ -62,6 +71,12 @@ def test_summary_is_strict_json() -> None:
 def test_quantiles_equal_numpy_on_finite_data() -> None:
     x = np.random.default_rng(0).random(37)
     q = quantiles(x)
-    for key, p in (("q0", 0.0), ("q5", 0.05), ("q25", 0.25), ("q50", 0.5), ("q95", 0.95),
-                   ("q100", 1.0)):
+    for key, p in (
+        ("q0", 0.0),
+        ("q5", 0.05),
+        ("q25", 0.25),
+        ("q50", 0.5),
+        ("q95", 0.95),
+        ("q100", 1.0),
+    ):
         assert q[key] == pytest.approx(float(np.quantile(x, p)), rel=1e-14)

@@ -40,7 +40,10 @@ def lockstep_run(tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, st
     return out, res
 
 
-def test_run_succeeds_and_writes_everything(lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+Run = tuple[Path, subprocess.CompletedProcess[str]]
+
+
+def test_run_succeeds_and_writes_everything(lockstep_run: Run) -> None:
     out, res = lockstep_run
     assert res.returncode == 0, res.stdout + res.stderr
     assert (out / "bag" / "metadata.yaml").is_file()
@@ -52,7 +55,7 @@ def test_run_succeeds_and_writes_everything(lockstep_run: tuple[Path, subprocess
     assert "IAE" in res.stdout
 
 
-def test_lockstep_bag_loses_nothing(lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+def test_lockstep_bag_loses_nothing(lockstep_run: Run) -> None:
     out, res = lockstep_run
     assert res.returncode == 0, res.stderr
     counts = _counts(out / "bag")
@@ -64,7 +67,7 @@ def test_lockstep_bag_loses_nothing(lockstep_run: tuple[Path, subprocess.Complet
     assert counts["/reference"] >= 1
 
 
-def test_report_meets_prescribed_time(lockstep_run: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+def test_report_meets_prescribed_time(lockstep_run: Run) -> None:
     out, res = lockstep_run
     assert res.returncode == 0, res.stderr
     report = json.loads((out / "report.json").read_text())

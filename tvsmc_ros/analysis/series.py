@@ -84,7 +84,8 @@ class Series:
     controller : str or None
         Controller mode from the diagnostics ``controller=`` label.
     labels : dict of str to str
-        Other ``key=value`` layout labels of the diagnostics (e.g. ``gravity``).
+        Other ``key=value`` layout labels of the diagnostics (e.g. ``gravity``); ``gravity``
+        also from the ``gravity_form`` entry of the bag's metadata.yaml ``custom_data``.
     """
 
     source: str
@@ -220,6 +221,7 @@ def load_series(path: str | Path, topics: TopicNames | None = None) -> Series:
     tn = topics or TopicNames()
     source = str(path)
     with open_bag(path) as bag:
+        custom = bag.custom_data()
         cols = read_columns(
             bag,
             {
@@ -239,7 +241,8 @@ def load_series(path: str | Path, topics: TopicNames | None = None) -> Series:
     assert cmd is None or isinstance(cmd, MultiArrayColumns)
 
     rows: dict[str, NDArray[np.float64]] = {}
-    controller, extra = None, {}
+    controller: str | None = None
+    extra: dict[str, str] = {}
     if diag is not None and diag.stamp_ns.size:
         rows, controller, extra = _diagnostics_rows(diag, source)
         t_ns = diag.stamp_ns
@@ -250,6 +253,8 @@ def load_series(path: str | Path, topics: TopicNames | None = None) -> Series:
         joints = js.names
     else:
         raise BagError(f"{source}: no {tn.diagnostics} and no {tn.joint_states} messages")
+    if "gravity" not in extra and custom.get("gravity_form"):
+        extra["gravity"] = custom["gravity_form"]
     n = len(joints)
     if js is not None and js.names and len(js.names) != n:
         raise BagError(f"{source}: {len(js.names)} joints in {tn.joint_states}, {n} in diagnostics")

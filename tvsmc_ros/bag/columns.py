@@ -671,7 +671,9 @@ class _TrajectorySink:
                 elif counts[k] != 0:
                     raise BagError(f"{self.topic}: point {i} {f} has {counts[k]} entries")
             fields.append(block)
-        tfs = np.stack([_stamp_ns(arrays, f"{i}.tfs") for i in range(m)], axis=1).reshape(rows, m)
+        tfs = np.zeros((rows, m), dtype=np.int64)
+        for i in range(m):
+            tfs[:, i] = _stamp_ns(arrays, f"{i}.tfs")
         self.pending.append((head, log_time, head[:, None] + tfs, *fields))
 
     def flush(self, final: bool = False) -> None:

@@ -432,6 +432,7 @@ class Bag:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self._files: list[_McapFile] = []
+        self._topics: dict[str, TopicInfo] | None = None
         try:
             for f in _mcap_paths(self.path):
                 self._files.append(_McapFile(f))
@@ -450,10 +451,41 @@ class Bag:
         for f in self._files:
             f.close()
 
+    def custom_data(self) -> dict[str, str]:
+        """The ``custom_data`` mapping of the bag's ``metadata.yaml`` (empty when absent).
+
+        Only flat ``key: value`` entries are read (no YAML library needed).
+        """
+        meta = self.path / "metadata.yaml" if self.path.is_dir() else None
+        if meta is None or not meta.is_file():
+            return {}
+        try:
+            lines = meta.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError):
+            return {}
+        out: dict[str, str] = {}
+        for i, line in enumerate(lines):
+            if line.strip() != "custom_data:":
+                continue
+            indent = len(line) - len(line.lstrip())
+            for item in lines[i + 1 :]:
+                depth = len(item) - len(item.lstrip())
+                if not item.strip() or depth <= indent or ":" not in item:
+                    break
+                key, value = item.strip().split(":", 1)
+                out[key.strip()] = value.strip().strip("'\"")
+            break
+        return out
+
     # -- topics -------------------------------------------------------------------------------
 
     def topics(self) -> dict[str, TopicInfo]:
-        """Topic name -> :class:`TopicInfo` (counts from the summaries, else from a scan)."""
+        """Topic name -> :class:`TopicInfo` (counts from the summaries, else from a scan).
+
+        Computed once per open bag (a scan decompresses every chunk).
+        """
+        if self._topics is not None:
+            return dict(self._topics)
         counts: dict[str, int] = {}
         kinds: dict[str, _Channel] = {}
         for mf in self._files:
@@ -463,9 +495,10 @@ class Bag:
             for cid, ch in mf.channels.items():
                 kinds.setdefault(ch.topic, ch)
                 counts[ch.topic] = counts.get(ch.topic, 0) + per_file.get(cid, 0)
-        return {
+        self._topics = {
             name: TopicInfo(name, ch.type, ch.encoding, counts[name]) for name, ch in kinds.items()
         }
+        return dict(self._topics)
 
     def require(self, topic: str, msg_type: str) -> TopicInfo:
         """The topic's info, checked to carry ``msg_type`` in CDR.

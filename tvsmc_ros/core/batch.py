@@ -12,7 +12,8 @@ for :meth:`BatchScenario.run_scenario` ``(r)`` (``test_batch.py`` checks it to 1
 
 Instead of storing the (N, R, 2) time series, the loop accumulates per-run metrics online with
 the integration rules of :mod:`tvsmc_ros.core.metrics` over the window [t_0, t_{N-1}]:
-IAE = ∫|e1| dt of the linear interpolant [rad s], ISV = ∫τ_cmd² dt under the zero-order hold
+IAE = ∫|e1| dt of the linear interpolant [rad s] (also over [t0 + tf, t_{N-1}] alone),
+ISV = ∫τ_cmd² dt under the zero-order hold
 [N² m² s], the largest |e1| over samples with t >= t0 + tf [rad], the settling time into
 |e1| < tol on both joints [s], and the peak |τ_cmd| [N m]. ``record=True`` also keeps the
 series (tests, small batches).
@@ -62,8 +63,11 @@ class PerturbedScenario(Scenario):
         if not isinstance(self.plant_params, TwoLinkParams):
             raise ConfigError("plant_params", self.plant_params, "must be a TwoLinkParams")
         if self.plant_params.gravity_form != self.gravity_form:
-            raise ConfigError("plant_params.gravity_form", self.plant_params.gravity_form,
-                              f"must equal the scenario's gravity_form {self.gravity_form!r}")
+            raise ConfigError(
+                "plant_params.gravity_form",
+                self.plant_params.gravity_form,
+                f"must equal the scenario's gravity_form {self.gravity_form!r}",
+            )
 
     def make_plant(self) -> Plant:
         """The true plant with ``plant_params``, the scaled eq 77 disturbance and q0, q̇0."""
@@ -135,8 +139,11 @@ class BatchScenario:
             raise ConfigError("params", "g < 0", "must be >= 0")
         gx = 1.0 if self.gravity_form == "physical" else 0.0
         if np.any(p[:, 7] != gx):
-            raise ConfigError("params", "gravity flag column",
-                              f"must be {gx:g} for gravity_form {self.gravity_form!r}")
+            raise ConfigError(
+                "params",
+                "gravity flag column",
+                f"must be {gx:g} for gravity_form {self.gravity_form!r}",
+            )
         set_(self, "params", p)
         ds = _array("dist_scale", self.dist_scale, (R,))
         if np.any(ds < 0.0):
@@ -154,9 +161,13 @@ class BatchScenario:
     def base(self) -> Scenario:
         """The common part as a :class:`Scenario` (nominal plant and start of the paper)."""
         return Scenario(
-            name="batch", gravity_form=self.gravity_form, duration=self.duration,
-            control_period=self.control_period, plant_step=self.plant_step,
-            effort_limit=self.effort_limit, reference=self.reference,
+            name="batch",
+            gravity_form=self.gravity_form,
+            duration=self.duration,
+            control_period=self.control_period,
+            plant_step=self.plant_step,
+            effort_limit=self.effort_limit,
+            reference=self.reference,
         )
 
     def run_scenario(self, r: int) -> PerturbedScenario:
@@ -164,20 +175,33 @@ class BatchScenario:
         if not 0 <= r < self.n_runs:
             raise IndexError(f"run {r} outside 0..{self.n_runs - 1}")
         m1, m2, L1, L2, J1, J2, g, _ = (float(x) for x in self.params[r])
-        prm = TwoLinkParams(m1=m1, m2=m2, L1=L1, L2=L2, J1=J1, J2=J2, g=g,
-                            gravity_form=self.gravity_form)
+        prm = TwoLinkParams(
+            m1=m1, m2=m2, L1=L1, L2=L2, J1=J1, J2=J2, g=g, gravity_form=self.gravity_form
+        )
         return PerturbedScenario(
-            name=f"run{r}", gravity_form=self.gravity_form, plant_factor=1.0,
-            disturbance_scale=float(self.dist_scale[r]), q0=tuple(self.q0[r]),
-            dq0=tuple(self.dq0[r]), duration=self.duration,
-            control_period=self.control_period, plant_step=self.plant_step,
-            effort_limit=self.effort_limit, reference=self.reference, plant_params=prm,
+            name=f"run{r}",
+            gravity_form=self.gravity_form,
+            plant_factor=1.0,
+            disturbance_scale=float(self.dist_scale[r]),
+            q0=tuple(self.q0[r]),
+            dq0=tuple(self.dq0[r]),
+            duration=self.duration,
+            control_period=self.control_period,
+            plant_step=self.plant_step,
+            effort_limit=self.effort_limit,
+            reference=self.reference,
+            plant_params=prm,
         )
 
     def subset(self, index: slice | NDArray[np.intp]) -> BatchScenario:
         """The runs selected by ``index`` (a slice or an index array), same common part."""
-        return replace(self, params=self.params[index], dist_scale=self.dist_scale[index],
-                       q0=self.q0[index], dq0=self.dq0[index])
+        return replace(
+            self,
+            params=self.params[index],
+            dist_scale=self.dist_scale[index],
+            q0=self.q0[index],
+            dq0=self.dq0[index],
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,6 +215,8 @@ class BatchResult:
     tf, tol : float
         Evaluation horizon after t0 [s] and error tolerance [rad].
     iae : (R, 2) ∫|e1| dt [rad s]
+    iae_after_tf : (R, 2) ∫|e1| dt over [t0 + tf, t_{N-1}] [rad s] (tf on the sample grid;
+        0 when the run ends before t0 + tf)
     isv : (R, 2) ∫τ_cmd² dt, zero-order hold [N² m² s]
     max_e1_after_tf : (R, 2) largest |e1| over samples with t >= t0 + tf [rad]
     settle_time : (R,) time from t0 of the first sample of the final run of samples with
@@ -207,6 +233,7 @@ class BatchResult:
     tf: float
     tol: float
     iae: FloatArray
+    iae_after_tf: FloatArray
     isv: FloatArray
     max_e1_after_tf: FloatArray
     settle_time: FloatArray
@@ -227,8 +254,17 @@ class BatchResult:
         return ~self.diverged & np.all(self.max_e1_after_tf < self.tol, axis=1)
 
     #: Per-run array fields (concatenated by :func:`concat_results`).
-    ARRAYS = ("iae", "isv", "max_e1_after_tf", "settle_time", "peak_tau", "e1_final",
-              "diverged", "diverged_at")
+    ARRAYS = (
+        "iae",
+        "iae_after_tf",
+        "isv",
+        "max_e1_after_tf",
+        "settle_time",
+        "peak_tau",
+        "e1_final",
+        "diverged",
+        "diverged_at",
+    )
 
 
 def concat_results(parts: list[BatchResult]) -> BatchResult:
@@ -239,8 +275,9 @@ def concat_results(parts: list[BatchResult]) -> BatchResult:
     for p in parts[1:]:
         if (p.mode, p.tf, p.tol) != (head.mode, head.tf, head.tol):
             raise ValueError("results differ in mode, tf or tol")
-    arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in
-              BatchResult.ARRAYS}
+    arrays = {
+        name: np.concatenate([getattr(p, name) for p in parts]) for name in BatchResult.ARRAYS
+    }
     return BatchResult(mode=head.mode, tf=head.tf, tol=head.tol, series=None, **arrays)
 
 
@@ -251,8 +288,7 @@ def _segment_iae(a: FloatArray, b: FloatArray, dt: float) -> FloatArray:
     y1 = np.abs(b)
     total = y0 + y1
     same = np.sign(a) * np.sign(b) >= 0.0
-    crossing = np.where(total > 0.0, (y0 * y0 + y1 * y1) / np.where(total > 0.0, total, 1.0),
-                        0.0)
+    crossing = np.where(total > 0.0, (y0 * y0 + y1 * y1) / np.where(total > 0.0, total, 1.0), 0.0)
     return np.where(same, 0.5 * total, 0.5 * crossing) * dt
 
 
@@ -314,6 +350,7 @@ def simulate_batch(
     w1 = batch.dq0[:, 0].copy()
     w2 = batch.dq0[:, 1].copy()
     iae = np.zeros((2, R))
+    iae_tf = np.zeros((2, R))
     isv = np.zeros((2, R))
     mx = np.zeros((2, R))
     peak = np.zeros((2, R))
@@ -333,8 +370,14 @@ def simulate_batch(
             tk = t_ns / 1e9
             t_samples[k] = tk
             qd, dqd, ddqd = sample(tk)
-            ref = (float(qd[0]), float(qd[1]), float(dqd[0]), float(dqd[1]), float(ddqd[0]),
-                   float(ddqd[1]))
+            ref = (
+                float(qd[0]),
+                float(qd[1]),
+                float(dqd[0]),
+                float(dqd[1]),
+                float(ddqd[0]),
+                float(ddqd[1]),
+            )
             cmd1, cmd2 = law.step(tk, q1, q2, w1, w2, ref)
             bad = ~np.isfinite(cmd1 + cmd2 + q1 + q2 + w1 + w2)
             if bad.any():
@@ -352,8 +395,13 @@ def simulate_batch(
                 series["tau_cmd"][k] = np.stack([cmd1, cmd2], axis=1)
             if k > 0 and cmd_prev is not None:
                 dt = tk - t_prev
-                iae[0] += _segment_iae(prev1, e11, dt)
-                iae[1] += _segment_iae(prev2, e12, dt)
+                seg1 = _segment_iae(prev1, e11, dt)
+                seg2 = _segment_iae(prev2, e12, dt)
+                iae[0] += seg1
+                iae[1] += seg2
+                if t_prev >= law.t0 + tf_v:  # type: ignore[operator]
+                    iae_tf[0] += seg1
+                    iae_tf[1] += seg2
                 isv[0] += cmd_prev[0] * cmd_prev[0] * dt
                 isv[1] += cmd_prev[1] * cmd_prev[1] * dt
             if tk >= law.t0 + tf_v:  # type: ignore[operator]  # armed at k = 0
@@ -366,8 +414,9 @@ def simulate_batch(
             prev1, prev2, t_prev, cmd_prev = e11, e12, tk, (cmd1, cmd2)
             u1 = np.minimum(np.maximum(cmd1, -lim), lim)
             u2 = np.minimum(np.maximum(cmd2, -lim), lim)
-            q1, q2, w1, w2 = batch_rk4(c_plant, physical, scale, q1, q2, w1, w2, t_ns, step_ns,
-                                       n_sub, u1, u2)
+            q1, q2, w1, w2 = batch_rk4(
+                c_plant, physical, scale, q1, q2, w1, w2, t_ns, step_ns, n_sub, u1, u2
+            )
     t0 = float(law.t0 if law.t0 is not None else 0.0)
     settle = np.where(k_out < 0, t_samples[0] - t0, math.nan)
     inside = (k_out >= 0) & (k_out < N - 1)
@@ -376,8 +425,12 @@ def simulate_batch(
         mx[:] = math.nan
     e_final = np.stack([prev1, prev2], axis=1)
     res = {
-        "iae": iae.T.copy(), "isv": isv.T.copy(), "max_e1_after_tf": mx.T.copy(),
-        "peak_tau": peak.T.copy(), "e1_final": e_final,
+        "iae": iae.T.copy(),
+        "iae_after_tf": iae_tf.T.copy(),
+        "isv": isv.T.copy(),
+        "max_e1_after_tf": mx.T.copy(),
+        "peak_tau": peak.T.copy(),
+        "e1_final": e_final,
     }
     for name in res:
         res[name][diverged] = math.inf
@@ -385,6 +438,12 @@ def simulate_batch(
     if series is not None:
         series["t"] = t_samples
     return BatchResult(
-        mode=law.mode, tf=tf_v, tol=tol_v, settle_time=settle, diverged=diverged,
-        diverged_at=div_at, series=series, **res,
+        mode=law.mode,
+        tf=tf_v,
+        tol=tol_v,
+        settle_time=settle,
+        diverged=diverged,
+        diverged_at=div_at,
+        series=series,
+        **res,
     )

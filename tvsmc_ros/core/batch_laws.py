@@ -11,6 +11,13 @@ produce; ``test_batch.py`` checks every mode against ``simulate``.
 
 The elementwise helpers (:func:`batch_switch`, :func:`batch_saturate`, :func:`batch_sig`) are the
 array forms of ``switching.switch``, ``saturation.saturate`` and ``controllers.common.sig``.
+
+The laws are plain numpy with or without numba: one law evaluation per control step costs
+about as much as one of the 40 plant evaluations of a step's RK4 substeps, numba's fused array
+expressions were measured no faster than numpy at R = 1000, and plain numpy has no compile time
+(tens of seconds cold, in every fresh Dask worker). numpy's transcendental functions may differ
+from libm's in the last bit, so a batched run can differ from ``simulate`` by rounding (1e-12
+rad order over a short run; the tests require <= 1e-9 rad).
 Codes are those of :data:`~tvsmc_ros.core.switching.SWITCHING_CODES`,
 :data:`~tvsmc_ros.core.saturation.SATURATION_CODES` and
 :data:`~tvsmc_ros.core.controllers.common.UNIT_VECTOR_CODES`.
@@ -34,7 +41,6 @@ from tvsmc_ros.core.controllers.anftsmc import ANFTSMCConfig
 from tvsmc_ros.core.controllers.common import UNIT_VECTOR_CODES, per_joint
 from tvsmc_ros.core.controllers.ctpd import CTPDConfig
 from tvsmc_ros.core.controllers.tvsmc import INVERSE_NORMS, TVSMCConfig
-from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import TwoLinkParams
 from tvsmc_ros.core.saturation import SATURATION_CODES
 from tvsmc_ros.core.sliding_surface import forcing_profile, regularised_horizon
@@ -47,7 +53,6 @@ RefSample = tuple[float, float, float, float, float, float]
 
 
 # ----------------------------------------------------------------------- elementwise helpers
-@njit
 def batch_switch(s: FloatArray, code: int, eps: float, rho: float) -> FloatArray:
     """sw(s) per entry: sign (code 0) or fsat of eq 73 (code 1, boundary ε, exponent ρ)."""
     sg = np.sign(s)
@@ -57,7 +62,6 @@ def batch_switch(s: FloatArray, code: int, eps: float, rho: float) -> FloatArray
     return np.where(a > eps, sg, sg * (a / eps) ** rho)
 
 
-@njit
 def batch_saturate(tau: FloatArray, code: int, tau_max: float) -> FloatArray:
     """Γ(τ) per entry [N m]: 0 smooth, 1 tanh, 2 clip, 3 none (as ``saturation.saturate``)."""
     if code == 0:
@@ -70,16 +74,20 @@ def batch_saturate(tau: FloatArray, code: int, tau_max: float) -> FloatArray:
     return tau + 0.0
 
 
-@njit
 def batch_sig(x: FloatArray, r: float) -> FloatArray:
     """sig^r(x) = |x|^r sign(x) per entry (r > 0; 0 at x = 0)."""
     return np.sign(x) * np.abs(x) ** r
 
 
-@njit
 def nominal_torque(
-    c0: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
-    dq2: FloatArray, v1: FloatArray, v2: FloatArray,
+    c0: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
+    dq2: FloatArray,
+    v1: FloatArray,
+    v2: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """τ = M0(q) v + C0(q, q̇) q̇ + G0(q) per run [N m] (``common.computed_torque`` order)."""
     m11, m12, m22, b1, b2 = batch_terms(c0, physical, q1, q2, dq1, dq2)
@@ -87,13 +95,36 @@ def nominal_torque(
 
 
 # ----------------------------------------------------------------------------- the kernels
-@njit
 def tvsmc_batch_law(
-    c0: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
-    dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray, e22: FloatArray,
-    ddqd1: float, ddqd2: float, A1: FloatArray, A2: FloatArray, K1: float, K2: float,
-    b0: Any, b1: Any, b2: Any, t_rel: float, tf: float, n: float, p: float, delta: float,
-    eta: float, sw_code: int, eps: float, rho: float, norm_code: int,
+    c0: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
+    dq2: FloatArray,
+    e11: FloatArray,
+    e12: FloatArray,
+    e21: FloatArray,
+    e22: FloatArray,
+    ddqd1: float,
+    ddqd2: float,
+    A1: FloatArray,
+    A2: FloatArray,
+    K1: float,
+    K2: float,
+    b0: Any,
+    b1: Any,
+    b2: Any,
+    t_rel: float,
+    tf: float,
+    n: float,
+    p: float,
+    delta: float,
+    eta: float,
+    sw_code: int,
+    eps: float,
+    rho: float,
+    norm_code: int,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """RTVSMC/ATVSMC law (eqs 52-55, 57-60) for every run, before saturation.
 
@@ -122,20 +153,44 @@ def tvsmc_batch_law(
     s1 = e21 + n * e11 / T - A1 * phi
     s2 = e22 + n * e12 / T - A2 * phi
     ge = gain + eta
-    v1 = (ddqd1 - n * e21 / T - chi * n * e11 / (T * T) + A1 * dphi - K1 * s1
-          - ge * batch_switch(s1, sw_code, eps, rho))
-    v2 = (ddqd2 - n * e22 / T - chi * n * e12 / (T * T) + A2 * dphi - K2 * s2
-          - ge * batch_switch(s2, sw_code, eps, rho))
+    v1 = (
+        ddqd1
+        - n * e21 / T
+        - chi * n * e11 / (T * T)
+        + A1 * dphi
+        - K1 * s1
+        - ge * batch_switch(s1, sw_code, eps, rho)
+    )
+    v2 = (
+        ddqd2
+        - n * e22 / T
+        - chi * n * e12 / (T * T)
+        + A2 * dphi
+        - K2 * s2
+        - ge * batch_switch(s2, sw_code, eps, rho)
+    )
     tau1 = h1 + m11 * v1 + m12 * v2
     tau2 = h2 + m12 * v1 + m22 * v2
     return tau1, tau2, qn, dqn2, minv * (np.abs(s1) + np.abs(s2))
 
 
-@njit
 def ctpd_batch_law(
-    c0: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
-    dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray, e22: FloatArray,
-    ddqd1: float, ddqd2: float, Kp1: float, Kp2: float, Kd1: float, Kd2: float,
+    c0: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
+    dq2: FloatArray,
+    e11: FloatArray,
+    e12: FloatArray,
+    e21: FloatArray,
+    e22: FloatArray,
+    ddqd1: float,
+    ddqd2: float,
+    Kp1: float,
+    Kp2: float,
+    Kd1: float,
+    Kd2: float,
 ) -> tuple[FloatArray, FloatArray]:
     """Computed-torque PD τ = M0 (q̈d - Kd e2 - Kp e1) + C0 q̇ + G0 per run [N m]."""
     v1 = ddqd1 - Kd1 * e21 - Kp1 * e11
@@ -143,13 +198,32 @@ def ctpd_batch_law(
     return nominal_torque(c0, physical, q1, q2, dq1, dq2, v1, v2)
 
 
-@njit
 def anftsmc_batch_law(
-    c0: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
-    dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray, e22: FloatArray,
-    ddqd1: float, ddqd2: float, k11: float, k12: float, k21: float, k22: float, k1_: float,
-    k2_: float, alpha: float, beta: float, bh: FloatArray, eta: float, sw_code: int,
-    eps: float, rho: float,
+    c0: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
+    dq2: FloatArray,
+    e11: FloatArray,
+    e12: FloatArray,
+    e21: FloatArray,
+    e22: FloatArray,
+    ddqd1: float,
+    ddqd2: float,
+    k11: float,
+    k12: float,
+    k21: float,
+    k22: float,
+    k1_: float,
+    k2_: float,
+    alpha: float,
+    beta: float,
+    bh: FloatArray,
+    eta: float,
+    sw_code: int,
+    eps: float,
+    rho: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """ANFTSMC law (eqs 78-79) per run: (τ1, τ2 [N m], ‖q‖, ‖q̇‖², Σ_j |s_j| |e2_j|^(β-1)).
 
@@ -161,26 +235,48 @@ def anftsmc_batch_law(
     gain = bh[0] + bh[1] * qn + bh[2] * dqn2
     s1 = e11 + k11 * batch_sig(e11, alpha) + k21 * batch_sig(e21, beta)
     s2 = e12 + k12 * batch_sig(e12, alpha) + k22 * batch_sig(e22, beta)
-    eq1 = batch_sig(e21, 2.0 - beta) * (1.0 + alpha * k11 * np.abs(e11) ** (alpha - 1.0)) / (
-        beta * k21)
-    eq2 = batch_sig(e22, 2.0 - beta) * (1.0 + alpha * k12 * np.abs(e12) ** (alpha - 1.0)) / (
-        beta * k22)
+    eq1 = (
+        batch_sig(e21, 2.0 - beta)
+        * (1.0 + alpha * k11 * np.abs(e11) ** (alpha - 1.0))
+        / (beta * k21)
+    )
+    eq2 = (
+        batch_sig(e22, 2.0 - beta)
+        * (1.0 + alpha * k12 * np.abs(e12) ** (alpha - 1.0))
+        / (beta * k22)
+    )
     ge = gain + eta
     v1 = ddqd1 - eq1 - k1_ * s1 - ge * batch_switch(s1, sw_code, eps, rho)
     v2 = ddqd2 - eq2 - k2_ * s2 - ge * batch_switch(s2, sw_code, eps, rho)
-    weight = (np.abs(s1) * np.abs(e21) ** (beta - 1.0)
-              + np.abs(s2) * np.abs(e22) ** (beta - 1.0))
+    weight = np.abs(s1) * np.abs(e21) ** (beta - 1.0) + np.abs(s2) * np.abs(e22) ** (beta - 1.0)
     tau1, tau2 = nominal_torque(c0, physical, q1, q2, dq1, dq2, v1, v2)
     return tau1, tau2, qn, dqn2, weight
 
 
-@njit
 def aitsmc_batch_law(
-    c0: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
-    dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray, e22: FloatArray,
-    ddqd1: float, ddqd2: float, I1: FloatArray, I2: FloatArray, kk: FloatArray,
-    a_hat: FloatArray, r2: float, r1: float, psi_e1: bool, uv_code: int, eps: float,
-    mu: float, dead_zone: float,
+    c0: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
+    dq2: FloatArray,
+    e11: FloatArray,
+    e12: FloatArray,
+    e21: FloatArray,
+    e22: FloatArray,
+    ddqd1: float,
+    ddqd2: float,
+    I1: FloatArray,
+    I2: FloatArray,
+    kk: FloatArray,
+    a_hat: FloatArray,
+    r2: float,
+    r1: float,
+    psi_e1: bool,
+    uv_code: int,
+    eps: float,
+    mu: float,
+    dead_zone: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """AITSMC law (eqs 83-86) per run.
 
@@ -255,7 +351,12 @@ class BatchLaw(ABC):
         self._tau_max = float(getattr(config, "tau_max", math.inf))
 
     def step(
-        self, t: float, q1: FloatArray, q2: FloatArray, dq1: FloatArray, dq2: FloatArray,
+        self,
+        t: float,
+        q1: FloatArray,
+        q2: FloatArray,
+        dq1: FloatArray,
+        dq2: FloatArray,
         ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         """One control step of every run at sample time ``t`` [s].
@@ -288,8 +389,10 @@ class BatchLaw(ABC):
                 step = min(dt, self._adapt_dt_max())
         self.t_prev = t
         tau1, tau2 = self._law(t, t - self.t0, step, q1, q2, dq1, dq2, e11, e12, e21, e22, ref)
-        return (batch_saturate(tau1, self._sat, self._tau_max),
-                batch_saturate(tau2, self._sat, self._tau_max))
+        return (
+            batch_saturate(tau1, self._sat, self._tau_max),
+            batch_saturate(tau2, self._sat, self._tau_max),
+        )
 
     def _adapt_dt_max(self) -> float:
         return float(getattr(self.config, "adapt_dt_max", math.inf))
@@ -299,9 +402,19 @@ class BatchLaw(ABC):
 
     @abstractmethod
     def _law(
-        self, t: float, t_rel: float, step: float, q1: FloatArray, q2: FloatArray,
-        dq1: FloatArray, dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray,
-        e22: FloatArray, ref: RefSample,
+        self,
+        t: float,
+        t_rel: float,
+        step: float,
+        q1: FloatArray,
+        q2: FloatArray,
+        dq1: FloatArray,
+        dq2: FloatArray,
+        e11: FloatArray,
+        e12: FloatArray,
+        e21: FloatArray,
+        e22: FloatArray,
+        ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         """Advance internal states by ``step`` [s] (0 at t0), return τ before saturation."""
 
@@ -309,8 +422,9 @@ class BatchLaw(ABC):
 class BatchTVSMC(BatchLaw):
     """RTVSMC (``adaptive=False``) or ATVSMC (``adaptive=True``) for R runs."""
 
-    def __init__(self, config: TVSMCConfig, nominal: TwoLinkParams, n_runs: int,
-                 adaptive: bool) -> None:
+    def __init__(
+        self, config: TVSMCConfig, nominal: TwoLinkParams, n_runs: int, adaptive: bool
+    ) -> None:
         super().__init__(config, nominal, n_runs)
         self.adaptive = adaptive
         self.mode = "atvsmc" if adaptive else "rtvsmc"
@@ -331,9 +445,19 @@ class BatchTVSMC(BatchLaw):
         self.A2 = e22 + c.n * e12 / T0
 
     def _law(
-        self, t: float, t_rel: float, step: float, q1: FloatArray, q2: FloatArray,
-        dq1: FloatArray, dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray,
-        e22: FloatArray, ref: RefSample,
+        self,
+        t: float,
+        t_rel: float,
+        step: float,
+        q1: FloatArray,
+        q2: FloatArray,
+        dq1: FloatArray,
+        dq2: FloatArray,
+        e11: FloatArray,
+        e12: FloatArray,
+        e21: FloatArray,
+        e22: FloatArray,
+        ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         c = self.config
         if self.adaptive:
@@ -341,9 +465,35 @@ class BatchTVSMC(BatchLaw):
                 self.d_hat = np.minimum(self.d_hat + step * self._rate, c.d_hat_max)
             b = self.d_hat
             tau1, tau2, qn, dqn2, g = tvsmc_batch_law(
-                self.c0, self.physical, q1, q2, dq1, dq2, e11, e12, e21, e22, ref[4], ref[5],
-                self.A1, self.A2, self._K[0], self._K[1], b[0], b[1], b[2], t_rel, c.tf, c.n,
-                c.p, c.delta, c.eta, self._sw, c.epsilon, c.rho, self._norm,
+                self.c0,
+                self.physical,
+                q1,
+                q2,
+                dq1,
+                dq2,
+                e11,
+                e12,
+                e21,
+                e22,
+                ref[4],
+                ref[5],
+                self.A1,
+                self.A2,
+                self._K[0],
+                self._K[1],
+                b[0],
+                b[1],
+                b[2],
+                t_rel,
+                c.tf,
+                c.n,
+                c.p,
+                c.delta,
+                c.eta,
+                self._sw,
+                c.epsilon,
+                c.rho,
+                self._norm,
             )
             lam = self._lam
             rate = np.empty((3, self.n_runs))
@@ -354,9 +504,35 @@ class BatchTVSMC(BatchLaw):
             return tau1, tau2
         d = c.d_bounds
         tau1, tau2, _, _, _ = tvsmc_batch_law(
-            self.c0, self.physical, q1, q2, dq1, dq2, e11, e12, e21, e22, ref[4], ref[5],
-            self.A1, self.A2, self._K[0], self._K[1], d[0], d[1], d[2], t_rel, c.tf, c.n, c.p,
-            c.delta, c.eta, self._sw, c.epsilon, c.rho, self._norm,
+            self.c0,
+            self.physical,
+            q1,
+            q2,
+            dq1,
+            dq2,
+            e11,
+            e12,
+            e21,
+            e22,
+            ref[4],
+            ref[5],
+            self.A1,
+            self.A2,
+            self._K[0],
+            self._K[1],
+            d[0],
+            d[1],
+            d[2],
+            t_rel,
+            c.tf,
+            c.n,
+            c.p,
+            c.delta,
+            c.eta,
+            self._sw,
+            c.epsilon,
+            c.rho,
+            self._norm,
         )
         return tau1, tau2
 
@@ -372,14 +548,38 @@ class BatchCTPD(BatchLaw):
         self._Kd = per_joint("Kd", config.Kd, 2)
 
     def _law(
-        self, t: float, t_rel: float, step: float, q1: FloatArray, q2: FloatArray,
-        dq1: FloatArray, dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray,
-        e22: FloatArray, ref: RefSample,
+        self,
+        t: float,
+        t_rel: float,
+        step: float,
+        q1: FloatArray,
+        q2: FloatArray,
+        dq1: FloatArray,
+        dq2: FloatArray,
+        e11: FloatArray,
+        e12: FloatArray,
+        e21: FloatArray,
+        e22: FloatArray,
+        ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         Kp, Kd = self._Kp, self._Kd
         return ctpd_batch_law(
-            self.c0, self.physical, q1, q2, dq1, dq2, e11, e12, e21, e22, ref[4], ref[5],
-            float(Kp[0]), float(Kp[1]), float(Kd[0]), float(Kd[1]),
+            self.c0,
+            self.physical,
+            q1,
+            q2,
+            dq1,
+            dq2,
+            e11,
+            e12,
+            e21,
+            e22,
+            ref[4],
+            ref[5],
+            float(Kp[0]),
+            float(Kp[1]),
+            float(Kd[0]),
+            float(Kd[1]),
         )
 
 
@@ -399,18 +599,50 @@ class BatchANFTSMC(BatchLaw):
         self._rate = np.zeros((3, n_runs))
 
     def _law(
-        self, t: float, t_rel: float, step: float, q1: FloatArray, q2: FloatArray,
-        dq1: FloatArray, dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray,
-        e22: FloatArray, ref: RefSample,
+        self,
+        t: float,
+        t_rel: float,
+        step: float,
+        q1: FloatArray,
+        q2: FloatArray,
+        dq1: FloatArray,
+        dq2: FloatArray,
+        e11: FloatArray,
+        e12: FloatArray,
+        e21: FloatArray,
+        e22: FloatArray,
+        ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         c = self.config
         if step > 0.0:
             self.b_hat = np.minimum(self.b_hat + step * self._rate, c.b_hat_max)
         k1, k2, k = self._k1, self._k2, self._k
         tau1, tau2, qn, dqn2, weight = anftsmc_batch_law(
-            self.c0, self.physical, q1, q2, dq1, dq2, e11, e12, e21, e22, ref[4], ref[5],
-            float(k1[0]), float(k1[1]), float(k2[0]), float(k2[1]), float(k[0]), float(k[1]),
-            c.alpha, c.beta, self.b_hat, c.eta, self._sw, c.epsilon, c.rho,
+            self.c0,
+            self.physical,
+            q1,
+            q2,
+            dq1,
+            dq2,
+            e11,
+            e12,
+            e21,
+            e22,
+            ref[4],
+            ref[5],
+            float(k1[0]),
+            float(k1[1]),
+            float(k2[0]),
+            float(k2[1]),
+            float(k[0]),
+            float(k[1]),
+            c.alpha,
+            c.beta,
+            self.b_hat,
+            c.eta,
+            self._sw,
+            c.epsilon,
+            c.rho,
         )
         lam = self._lam
         rate = np.empty((3, self.n_runs))
@@ -449,18 +681,48 @@ class BatchAITSMC(BatchLaw):
         self._f = np.zeros((2, self.n_runs))
 
     def _law(
-        self, t: float, t_rel: float, step: float, q1: FloatArray, q2: FloatArray,
-        dq1: FloatArray, dq2: FloatArray, e11: FloatArray, e12: FloatArray, e21: FloatArray,
-        e22: FloatArray, ref: RefSample,
+        self,
+        t: float,
+        t_rel: float,
+        step: float,
+        q1: FloatArray,
+        q2: FloatArray,
+        dq1: FloatArray,
+        dq2: FloatArray,
+        e11: FloatArray,
+        e12: FloatArray,
+        e21: FloatArray,
+        e22: FloatArray,
+        ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         c = self.config
         if step > 0.0:
             self.integral = self.integral + step * self._f
             self.a_hat = np.minimum(self.a_hat + step * self._rate, c.a_hat_max)
         tau1, tau2, f1, f2, psi, chi = aitsmc_batch_law(
-            self.c0, self.physical, q1, q2, dq1, dq2, e11, e12, e21, e22, ref[4], ref[5],
-            self.integral[0], self.integral[1], self._kk, self.a_hat, self._r2, self._r1,
-            c.psi_error == "e1", self._uv, c.boundary_epsilon, c.mu, c.a_hat_dead_zone,
+            self.c0,
+            self.physical,
+            q1,
+            q2,
+            dq1,
+            dq2,
+            e11,
+            e12,
+            e21,
+            e22,
+            ref[4],
+            ref[5],
+            self.integral[0],
+            self.integral[1],
+            self._kk,
+            self.a_hat,
+            self._r2,
+            self._r1,
+            c.psi_error == "e1",
+            self._uv,
+            c.boundary_epsilon,
+            c.mu,
+            c.a_hat_dead_zone,
         )
         self._f = np.stack([f1, f2])
         self._rate = self._gamma[:, None] * psi * chi

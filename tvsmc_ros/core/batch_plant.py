@@ -12,10 +12,11 @@ Parameter-only subexpressions of eq 74 (e.g. ``(m1 + m2) L1 L1``, ``m2 L2 L2``) 
 per batch by :func:`arm_constants`; they are the same IEEE values the scalar kernel computes at
 every call, so hoisting them does not change a bit.
 
-With numba active (``TVSMC_JIT`` != 0) the model kernels are compiled (numba fuses each array
-expression into one loop) and the RK4 is a compiled loop over runs (:func:`batch_rk4_loop`, no
-temporaries, the disturbance computed once per stage time for all runs); without numba
-everything is plain numpy (:func:`batch_rk4_arrays`). :data:`batch_rk4` is the one in use.
+With numba active (``TVSMC_JIT`` != 0) the RK4 is a compiled loop over runs
+(:func:`batch_rk4_loop`: no temporaries, the disturbance computed once per stage time for all
+runs, about 3x faster than the array form at R = 1000); without numba it is the numpy array
+form (:func:`batch_rk4_arrays`). :data:`batch_rk4` is the one in use. The array kernels
+:func:`batch_terms` and :func:`batch_accel` are plain numpy in both cases.
 """
 
 from __future__ import annotations
@@ -53,15 +54,25 @@ def arm_constants(params: FloatArray) -> FloatArray:
     p = np.asarray(params, dtype=np.float64)
     m1, m2, L1, L2, J1, J2, g = (p[..., i] for i in range(7))
     rows = [
-        (m1 + m2) * L1 * L1, m2 * L2 * L2, m2 * L1 * L2, J1, J2, g,
-        (m1 + m2) * L1, m2 * L2, g * m2 * L2,
+        (m1 + m2) * L1 * L1,
+        m2 * L2 * L2,
+        m2 * L1 * L2,
+        J1,
+        J2,
+        g,
+        (m1 + m2) * L1,
+        m2 * L2,
+        g * m2 * L2,
     ]
     return np.ascontiguousarray(np.stack(rows, axis=0))
 
 
-@njit
 def batch_terms(
-    c: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
+    c: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
     dq2: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """(m11, m12, m22, b1, b2) of eq 74 for every run, b = C q̇ + G [kg m^2, N m].
@@ -90,10 +101,15 @@ def batch_terms(
     return m11, m12, m22, b1, b2
 
 
-@njit
 def batch_accel(
-    c: FloatArray, physical: bool, q1: FloatArray, q2: FloatArray, dq1: FloatArray,
-    dq2: FloatArray, u1: FloatArray, u2: FloatArray,
+    c: FloatArray,
+    physical: bool,
+    q1: FloatArray,
+    q2: FloatArray,
+    dq1: FloatArray,
+    dq2: FloatArray,
+    u1: FloatArray,
+    u2: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """q̈ [rad/s^2] of every run under total torque u = applied + disturbance [N m].
 
@@ -163,27 +179,38 @@ def batch_rk4_arrays(
         tm = t + 0.5 * h
         te = (t_ns + (j + 1) * dt_ns) / 1e9
         e1, e2 = eq77_unit(t)
-        a1, a2 = batch_accel(c, physical, q1, q2, w1, w2,
-                             tau1 + dist_scale * e1, tau2 + dist_scale * e2)
+        a1, a2 = batch_accel(
+            c, physical, q1, q2, w1, w2, tau1 + dist_scale * e1, tau2 + dist_scale * e2
+        )
         k1q1, k1q2, k1w1, k1w2 = w1, w2, a1, a2
         e1, e2 = eq77_unit(tm)
         d1 = dist_scale * e1
         d2 = dist_scale * e2
         k2q1 = w1 + hh * k1w1
         k2q2 = w2 + hh * k1w2
-        a1, a2 = batch_accel(c, physical, q1 + hh * k1q1, q2 + hh * k1q2, k2q1, k2q2,
-                             tau1 + d1, tau2 + d2)
+        a1, a2 = batch_accel(
+            c, physical, q1 + hh * k1q1, q2 + hh * k1q2, k2q1, k2q2, tau1 + d1, tau2 + d2
+        )
         k2w1, k2w2 = a1, a2
         k3q1 = w1 + hh * k2w1
         k3q2 = w2 + hh * k2w2
-        a1, a2 = batch_accel(c, physical, q1 + hh * k2q1, q2 + hh * k2q2, k3q1, k3q2,
-                             tau1 + d1, tau2 + d2)
+        a1, a2 = batch_accel(
+            c, physical, q1 + hh * k2q1, q2 + hh * k2q2, k3q1, k3q2, tau1 + d1, tau2 + d2
+        )
         k3w1, k3w2 = a1, a2
         e1, e2 = eq77_unit(te)
         k4q1 = w1 + h * k3w1
         k4q2 = w2 + h * k3w2
-        a1, a2 = batch_accel(c, physical, q1 + h * k3q1, q2 + h * k3q2, k4q1, k4q2,
-                             tau1 + dist_scale * e1, tau2 + dist_scale * e2)
+        a1, a2 = batch_accel(
+            c,
+            physical,
+            q1 + h * k3q1,
+            q2 + h * k3q2,
+            k4q1,
+            k4q2,
+            tau1 + dist_scale * e1,
+            tau2 + dist_scale * e2,
+        )
         k4w1, k4w2 = a1, a2
         q1 = q1 + h6 * (k1q1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
         q2 = q2 + h6 * (k1q2 + 2.0 * k2q2 + 2.0 * k3q2 + k4q2)
@@ -194,8 +221,15 @@ def batch_rk4_arrays(
 
 @njit
 def _accel_run(
-    c: FloatArray, r: int, physical: bool, q1: float, q2: float, dq1: float, dq2: float,
-    u1: float, u2: float,
+    c: FloatArray,
+    r: int,
+    physical: bool,
+    q1: float,
+    q2: float,
+    dq1: float,
+    dq2: float,
+    u1: float,
+    u2: float,
 ) -> tuple[float, float]:
     """q̈ of run ``r`` (scalar form of :func:`batch_accel`, same operations)."""
     c2 = math.cos(q2)
@@ -259,22 +293,34 @@ def batch_rk4_loop(
         u1 = tau1[r]
         u2 = tau2[r]
         for j in range(n_sub):
-            k1w1, k1w2 = _accel_run(c, r, physical, a, b, v, w, u1 + sc * dist[j, 0],
-                                    u2 + sc * dist[j, 1])
+            k1w1, k1w2 = _accel_run(
+                c, r, physical, a, b, v, w, u1 + sc * dist[j, 0], u2 + sc * dist[j, 1]
+            )
             d1 = sc * dist[j, 2]
             d2 = sc * dist[j, 3]
             k2q1 = v + hh * k1w1
             k2q2 = w + hh * k1w2
-            k2w1, k2w2 = _accel_run(c, r, physical, a + hh * v, b + hh * w, k2q1, k2q2,
-                                    u1 + d1, u2 + d2)
+            k2w1, k2w2 = _accel_run(
+                c, r, physical, a + hh * v, b + hh * w, k2q1, k2q2, u1 + d1, u2 + d2
+            )
             k3q1 = v + hh * k2w1
             k3q2 = w + hh * k2w2
-            k3w1, k3w2 = _accel_run(c, r, physical, a + hh * k2q1, b + hh * k2q2, k3q1, k3q2,
-                                    u1 + d1, u2 + d2)
+            k3w1, k3w2 = _accel_run(
+                c, r, physical, a + hh * k2q1, b + hh * k2q2, k3q1, k3q2, u1 + d1, u2 + d2
+            )
             k4q1 = v + h * k3w1
             k4q2 = w + h * k3w2
-            k4w1, k4w2 = _accel_run(c, r, physical, a + h * k3q1, b + h * k3q2, k4q1, k4q2,
-                                    u1 + sc * dist[j, 4], u2 + sc * dist[j, 5])
+            k4w1, k4w2 = _accel_run(
+                c,
+                r,
+                physical,
+                a + h * k3q1,
+                b + h * k3q2,
+                k4q1,
+                k4q2,
+                u1 + sc * dist[j, 4],
+                u2 + sc * dist[j, 5],
+            )
             a_n = a + h6 * (v + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
             b_n = b + h6 * (w + 2.0 * k2q2 + 2.0 * k3q2 + k4q2)
             v = v + h6 * (k1w1 + 2.0 * k2w1 + 2.0 * k3w1 + k4w1)

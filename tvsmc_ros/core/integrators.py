@@ -49,19 +49,34 @@ def rk4_two_link(
         k1q1, k1q2, k1w1, k1w2 = w1, w2, a1, a2
         d1, d2 = eq77(tm, dist_scale)
         a1, a2 = two_link_accel(
-            prm, q1 + 0.5 * h * k1q1, q2 + 0.5 * h * k1q2,
-            w1 + 0.5 * h * k1w1, w2 + 0.5 * h * k1w2, tau1 + d1, tau2 + d2,
+            prm,
+            q1 + 0.5 * h * k1q1,
+            q2 + 0.5 * h * k1q2,
+            w1 + 0.5 * h * k1w1,
+            w2 + 0.5 * h * k1w2,
+            tau1 + d1,
+            tau2 + d2,
         )
         k2q1, k2q2, k2w1, k2w2 = w1 + 0.5 * h * k1w1, w2 + 0.5 * h * k1w2, a1, a2
         a1, a2 = two_link_accel(
-            prm, q1 + 0.5 * h * k2q1, q2 + 0.5 * h * k2q2,
-            w1 + 0.5 * h * k2w1, w2 + 0.5 * h * k2w2, tau1 + d1, tau2 + d2,
+            prm,
+            q1 + 0.5 * h * k2q1,
+            q2 + 0.5 * h * k2q2,
+            w1 + 0.5 * h * k2w1,
+            w2 + 0.5 * h * k2w2,
+            tau1 + d1,
+            tau2 + d2,
         )
         k3q1, k3q2, k3w1, k3w2 = w1 + 0.5 * h * k2w1, w2 + 0.5 * h * k2w2, a1, a2
         d1, d2 = eq77(te, dist_scale)
         a1, a2 = two_link_accel(
-            prm, q1 + h * k3q1, q2 + h * k3q2, w1 + h * k3w1, w2 + h * k3w2,
-            tau1 + d1, tau2 + d2,
+            prm,
+            q1 + h * k3q1,
+            q2 + h * k3q2,
+            w1 + h * k3w1,
+            w2 + h * k3w2,
+            tau1 + d1,
+            tau2 + d2,
         )
         k4q1, k4q2, k4w1, k4w2 = w1 + h * k3w1, w2 + h * k3w2, a1, a2
         q1 = q1 + (h / 6.0) * (k1q1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)

@@ -194,27 +194,29 @@ def _abs_linear_integral(
     t: NDArray[np.float64], y: NDArray[np.float64], a: float, b: float
 ) -> NDArray[np.float64]:
     """Exact ∫_a^b |y| dt of the linear interpolant of the columns of ``y``."""
-    inside = (t > a) & (t < b)
-    tt = np.concatenate(([a], t[inside], [b]))
-    yy = np.vstack((_interp_rows(t, y, a), y[inside], _interp_rows(t, y, b)))
-    dt = np.diff(tt)[:, None]
-    y0, y1 = np.abs(yy[:-1]), np.abs(yy[1:])
-    same_sign = np.sign(yy[:-1]) * np.sign(yy[1:]) >= 0.0
-    total = y0 + y1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        crossing = np.where(total > 0.0, (y0 * y0 + y1 * y1) / total, 0.0)
-    seg = np.where(same_sign, 0.5 * total, 0.5 * crossing) * dt
-    return seg.sum(axis=0)
+    if a == t[0] and b == t[-1]:
+        tt, yy = t, y
+    else:
+        inner = slice(int(np.searchsorted(t, a, "right")), int(np.searchsorted(t, b, "left")))
+        tt = np.concatenate(([a], t[inner], [b]))
+        yy = np.vstack((_interp_rows(t, y, a), y[inner], _interp_rows(t, y, b)))
+    dt = np.diff(tt)
+    ay = np.abs(yy)
+    total = ay[:-1] + ay[1:]
+    out = 0.5 * (dt @ total)  # trapezoid of |y| on every segment
+    k, j = np.nonzero(yy[:-1] * yy[1:] < 0.0)  # segments crossing zero: split exactly
+    if k.size:
+        y0, y1, s = ay[k, j], ay[k + 1, j], total[k, j]
+        np.add.at(out, j, dt[k] * ((y0 * y0 + y1 * y1) / (2.0 * s) - 0.5 * s))
+    return out
 
 
 def _zoh_square_integral(
     t: NDArray[np.float64], tau: NDArray[np.float64], a: float, b: float
 ) -> NDArray[np.float64]:
     """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold)."""
-    lo = np.maximum(t[:-1], a)
-    hi = np.minimum(t[1:], b)
-    overlap = np.clip(hi - lo, 0.0, None)[:, None]
-    return (tau[:-1] ** 2 * overlap).sum(axis=0)
+    overlap = np.clip(np.minimum(t[1:], b) - np.maximum(t[:-1], a), 0.0, None)
+    return np.einsum("i,ij,ij->j", overlap, tau[:-1], tau[:-1])
 
 
 def _settle_times(
@@ -222,13 +224,12 @@ def _settle_times(
 ) -> Floats:
     out: list[float] = []
     for j in range(abs_e.shape[1]):
-        above = np.flatnonzero(~(abs_e[:, j] < threshold))
-        if above.size == 0:
+        above = ~(abs_e[:, j] < threshold)  # NaN counts as not settled
+        if not above.any():
             out.append(float(t_w[0] - t0))
-        elif above[-1] == abs_e.shape[0] - 1:
-            out.append(math.nan)
-        else:
-            out.append(float(t_w[above[-1] + 1] - t0))
+            continue
+        last = above.size - 1 - int(np.argmax(above[::-1]))
+        out.append(math.nan if last == above.size - 1 else float(t_w[last + 1] - t0))
     return tuple(out)
 
 
@@ -299,7 +300,7 @@ def compute_metrics(
         if flags.shape != err.shape:
             raise MetricsError(f"saturated shape {flags.shape} differs from e1 shape {err.shape}")
 
-    in_w = (tt >= a) & (tt <= b)
+    in_w = slice(int(np.searchsorted(tt, a, "left")), int(np.searchsorted(tt, b, "right")))
     t_w, e_w, tau_w = tt[in_w], np.abs(err[in_w]), trq[in_w]
     duration = b - a
     n = err.shape[1]
@@ -312,7 +313,10 @@ def compute_metrics(
         e_at_tf = nan_row
     after = t_w >= t_tf
     max_after = tuple(float(x) for x in e_w[after].max(axis=0)) if after.any() else nan_row
-    variation = np.abs(np.diff(tau_w, axis=0)).sum(axis=0) if t_w.size > 1 else np.zeros(n)
+    variation = np.zeros(n)
+    for j in range(n):
+        if t_w.size > 1:
+            variation[j] = np.abs(np.diff(tau_w[:, j])).sum()
 
     return Metrics(
         iae=tuple(float(x) for x in _abs_linear_integral(tt, err, a, b)),
@@ -322,7 +326,9 @@ def compute_metrics(
         else {x: nan_row for x in thr},
         e1_at_tf=e_at_tf,
         max_e1_after_tf=max_after,
-        peak_tau=tuple(float(x) for x in np.abs(tau_w).max(axis=0)) if t_w.size else nan_row,
+        peak_tau=tuple(float(x) for x in np.maximum(tau_w.max(axis=0), -tau_w.min(axis=0)))
+        if t_w.size
+        else nan_row,
         saturated_fraction=tuple(float(x) for x in flags[in_w].mean(axis=0))
         if t_w.size
         else nan_row,

@@ -87,7 +87,10 @@ class TwoLinkParams:
         """The 'true' plant of eq 76: m1, m2, J1, J2 each times ``factor``; lengths unchanged."""
         positive("factor", factor)
         return replace(
-            self, m1=self.m1 * factor, m2=self.m2 * factor, J1=self.J1 * factor,
+            self,
+            m1=self.m1 * factor,
+            m2=self.m2 * factor,
+            J1=self.J1 * factor,
             J2=self.J2 * factor,
         )
 

@@ -82,8 +82,10 @@ class Plant:
         if isinstance(step_ns, bool) or not isinstance(step_ns, int) or step_ns <= 0:
             raise ConfigError("integration_step", step_ns, "must be a positive number of ns")
         if (
-            isinstance(effort_limit, bool) or not isinstance(effort_limit, (int, float))
-            or math.isnan(effort_limit) or effort_limit <= 0
+            isinstance(effort_limit, bool)
+            or not isinstance(effort_limit, (int, float))
+            or math.isnan(effort_limit)
+            or effort_limit <= 0
         ):
             raise ConfigError("effort_limit", effort_limit, "must be a number > 0 (inf for none)")
         self.model = model
@@ -132,8 +134,10 @@ class Plant:
             is not a whole number of RK4 steps.
         """
         if (
-            isinstance(duration_ns, bool) or not isinstance(duration_ns, int)
-            or duration_ns < 0 or duration_ns % self.step_ns != 0
+            isinstance(duration_ns, bool)
+            or not isinstance(duration_ns, int)
+            or duration_ns < 0
+            or duration_ns % self.step_ns != 0
         ):
             raise ValueError(
                 f"interval {duration_ns} ns is not a whole number of {self.step_ns} ns steps"
@@ -148,8 +152,14 @@ class Plant:
             x[:2] = self.q
             x[2:] = self.dq
             x = rk4_two_link(
-                self.model.packed, self.disturbance.effective_scale, x, t_ns, self.step_ns, n_sub,
-                float(applied[0]), float(applied[1]),
+                self.model.packed,
+                self.disturbance.effective_scale,
+                x,
+                t_ns,
+                self.step_ns,
+                n_sub,
+                float(applied[0]),
+                float(applied[1]),
             )
             # x is a fresh array: the views below alias nothing a caller holds
             self.q = x[:2]
@@ -158,8 +168,14 @@ class Plant:
             n = self.model.n_joints
             dist = self.disturbance if self.disturbance.enabled else (lambda t: np.zeros(n))
             self.q, self.dq = rk4_generic(
-                self.model.forward_dynamics, dist, self.q, self.dq, t_ns,
-                self.step_ns, n_sub, applied,
+                self.model.forward_dynamics,
+                dist,
+                self.q,
+                self.dq,
+                t_ns,
+                self.step_ns,
+                n_sub,
+                applied,
             )
         return applied
 

@@ -140,8 +140,12 @@ def paper_scenario(**changes: Any) -> Scenario:
 
 def ideal_scenario(**changes: Any) -> Scenario:
     """Theorem 1 check: true plant = model, no disturbance, no actuator limit."""
-    base = {"name": "ideal", "plant_factor": 1.0, "disturbance_scale": 0.0,
-            "effort_limit": math.inf}
+    base = {
+        "name": "ideal",
+        "plant_factor": 1.0,
+        "disturbance_scale": 0.0,
+        "effort_limit": math.inf,
+    }
     base.update(changes)
     return Scenario(**base)
 
@@ -176,8 +180,20 @@ class SimResult:
     mode: str = ""
 
 
-_ROW_FIELDS = ("q", "dq", "qd", "dqd", "ddqd", "e1", "e2", "s", "z", "tau_unsat", "tau_cmd",
-               "tau_applied")
+_ROW_FIELDS = (
+    "q",
+    "dq",
+    "qd",
+    "dqd",
+    "ddqd",
+    "e1",
+    "e2",
+    "s",
+    "z",
+    "tau_unsat",
+    "tau_cmd",
+    "tau_applied",
+)
 
 
 @njit
@@ -242,8 +258,11 @@ def _fast_loop(
         if not armed or rearm:
             for i in range(2):
                 if not (
-                    math.isfinite(q[i]) and math.isfinite(dq[i]) and math.isfinite(qd[i])
-                    and math.isfinite(dqd[i]) and math.isfinite(ddqd[i])
+                    math.isfinite(q[i])
+                    and math.isfinite(dq[i])
+                    and math.isfinite(qd[i])
+                    and math.isfinite(dqd[i])
+                    and math.isfinite(ddqd[i])
                 ):
                     status = STEP_BAD_INPUT
                     break
@@ -254,9 +273,7 @@ def _fast_loop(
             armed = True
             rearm = False
             for i in range(2):
-                A[i] = forcing_coefficient(
-                    q[i] - qd[i], dq[i] - dqd[i], cfg[1], cfg[0], cfg[3]
-                )
+                A[i] = forcing_coefficient(q[i] - qd[i], dq[i] - dqd[i], cfg[1], cfg[0], cfg[3])
         adapt_step = 0.0
         if adaptive and has_prev:
             dt = tk - t_prev
@@ -320,9 +337,7 @@ def fast_path_applies(scenario: Scenario, controller: Controller) -> bool:
     )
 
 
-def simulate(
-    scenario: Scenario, controller: Controller, *, fast: bool | None = None
-) -> SimResult:
+def simulate(scenario: Scenario, controller: Controller, *, fast: bool | None = None) -> SimResult:
     """Run ``controller`` on ``scenario`` and return the sampled time series.
 
     Parameters
@@ -348,9 +363,7 @@ def simulate(
     ValueError, FloatingPointError
         As ``Controller.step`` raises them (non-finite input or torque: a diverged run).
     """
-    use_fast = fast_path_applies(scenario, controller) and (
-        JIT_ENABLED if fast is None else fast
-    )
+    use_fast = fast_path_applies(scenario, controller) and (JIT_ENABLED if fast is None else fast)
     if use_fast:
         assert isinstance(controller, (RTVSMC, ATVSMC))
         return _simulate_fast(scenario, controller)
@@ -400,8 +413,13 @@ def _simulate_generic(scenario: Scenario, controller: Controller) -> SimResult:
         r_ta[k] = plant.advance(t_ns, h_ns, out.tau_cmd)
     scalars["t_manoeuvre"] = t_man
     return SimResult(
-        t=t, saturated=sat, scalars=scalars, q_final=plant.q.copy(), dq_final=plant.dq.copy(),
-        mode=controller.mode, **rows,
+        t=t,
+        saturated=sat,
+        scalars=scalars,
+        q_final=plant.q.copy(),
+        dq_final=plant.dq.copy(),
+        mode=controller.mode,
+        **rows,
     )
 
 
@@ -419,11 +437,15 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
         ref[0, k], ref[1, k], ref[2, k] = sample(tk)
     c = controller
     cfg = c.config
-    state = np.array([
-        np.nan if c.t0 is None else c.t0, 0.0 if c.t0 is None else 1.0,
-        1.0 if c._rearm_pending else 0.0, np.nan if c._t_prev is None else c._t_prev,
-        0.0 if c._t_prev is None else 1.0,
-    ])
+    state = np.array(
+        [
+            np.nan if c.t0 is None else c.t0,
+            0.0 if c.t0 is None else 1.0,
+            1.0 if c._rearm_pending else 0.0,
+            np.nan if c._t_prev is None else c._t_prev,
+            0.0 if c._t_prev is None else 1.0,
+        ]
+    )
     A = c.A.astype(np.float64, copy=True)
     bounds = c._bounds().astype(np.float64, copy=True)
     rate = c._rate.astype(np.float64, copy=True)
@@ -433,9 +455,25 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
     x0 = np.concatenate([plant.q, plant.dq]).astype(np.float64)
     assert c._prm is not None
     status, k_end, x = _fast_loop(
-        c._prm, plant.model.packed, plant.disturbance.effective_scale, x0, h_ns, plant.step_ns,
-        plant.effort_limit, ref, state, A, c._K, bounds, rate, c._lam, c._cfgvec,
-        cfg.adapt_dt_max, rows, sat, scal,
+        c._prm,
+        plant.model.packed,
+        plant.disturbance.effective_scale,
+        x0,
+        h_ns,
+        plant.step_ns,
+        plant.effort_limit,
+        ref,
+        state,
+        A,
+        c._K,
+        bounds,
+        rate,
+        c._lam,
+        c._cfgvec,
+        cfg.adapt_dt_max,
+        rows,
+        sat,
+        scal,
     )
     # write the controller state back, as N calls of step() would have left it
     if state[1] > 0.5:
@@ -453,7 +491,9 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
         raise FloatingPointError(f"{c.mode}: non-finite torque computed")
     assert k_end == N
     scalars: dict[str, FloatArray] = {
-        "tf": np.full(N, cfg.tf), "tau_max": np.full(N, cfg.tau_max), "delta": scal[:, 0].copy(),
+        "tf": np.full(N, cfg.tf),
+        "tau_max": np.full(N, cfg.tau_max),
+        "delta": scal[:, 0].copy(),
     }
     if c.adaptive:
         for i in range(3):
@@ -463,8 +503,13 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
             scalars[f"d{i}"] = np.full(N, cfg.d_bounds[i])
     scalars["t_manoeuvre"] = scal[:, 4].copy()
     return SimResult(
-        t=t, saturated=sat, scalars=scalars, q_final=x[:2].copy(), dq_final=x[2:].copy(),
-        mode=c.mode, **{name: rows[i] for i, name in enumerate(_ROW_FIELDS)},
+        t=t,
+        saturated=sat,
+        scalars=scalars,
+        q_final=x[:2].copy(),
+        dq_final=x[2:].copy(),
+        mode=c.mode,
+        **{name: rows[i] for i, name in enumerate(_ROW_FIELDS)},
     )
 
 

@@ -110,7 +110,7 @@ class Reader:
         if n == 0:
             return ""
         self._need(n)
-        raw = self.data[self.pos:self.pos + n - 1]
+        raw = self.data[self.pos : self.pos + n - 1]
         self.pos += n
         return raw.decode("utf-8")
 
@@ -131,8 +131,13 @@ class Reader:
 
 
 def encode_joint_state(
-    sec: int, nanosec: int, names: Sequence[str], q: FloatArray, dq: FloatArray,
-    effort: FloatArray, frame_id: str = "",
+    sec: int,
+    nanosec: int,
+    names: Sequence[str],
+    q: FloatArray,
+    dq: FloatArray,
+    effort: FloatArray,
+    frame_id: str = "",
 ) -> bytes:
     """sensor_msgs/JointState bytes."""
     w = Writer()
@@ -158,8 +163,9 @@ def decode_joint_state(
     return stamp, names, r.doubles(), r.doubles(), r.doubles()
 
 
-def encode_multiarray(dims: Sequence[tuple[str, int, int]], data: FloatArray,
-                      data_offset: int = 0) -> bytes:
+def encode_multiarray(
+    dims: Sequence[tuple[str, int, int]], data: FloatArray, data_offset: int = 0
+) -> bytes:
     """std_msgs/Float64MultiArray bytes: dims = (label, size, stride) each."""
     w = Writer()
     w.u32(len(dims))
@@ -230,22 +236,24 @@ class FixedJointState:
             fmt += f"{p4}xI{p8}x{n}d"
         self.n = n
         self.struct = struct.Struct(fmt)
-        self._body = struct.Struct(fmt[:1] + fmt[1 + len(f"4siI{len(self.middle)}s"):])
+        self._body = struct.Struct(fmt[:1] + fmt[1 + len(f"4siI{len(self.middle)}s") :])
         self._offset = 12 + len(self.middle)
 
-    def encode(self, sec: int, nanosec: int, q: FloatArray, dq: FloatArray,
-               effort: FloatArray) -> bytes:
+    def encode(
+        self, sec: int, nanosec: int, q: FloatArray, dq: FloatArray, effort: FloatArray
+    ) -> bytes:
         """The message bytes (stamp, q [rad], q̇ [rad/s], effort [N m])."""
         n = self.n
-        return self.struct.pack(HEADER, sec, nanosec, self.middle, n, *q.tolist(), n, *dq.tolist(),
-                                n, *effort.tolist())
+        return self.struct.pack(
+            HEADER, sec, nanosec, self.middle, n, *q.tolist(), n, *dq.tolist(), n, *effort.tolist()
+        )
 
     def decode(self, data: bytes) -> tuple[int, int, FloatArray, FloatArray, FloatArray] | None:
         """(sec, nanosec, q, q̇, effort) when ``data`` has exactly this layout, else None."""
         if len(data) != self.struct.size:
             return None
         for start, end in self._checks:
-            if data[start:end] != self.middle[start - 12:end - 12]:
+            if data[start:end] != self.middle[start - 12 : end - 12]:
                 return None
         sec, nsec = _TIME.unpack_from(data, 4)
         vals = self._body.unpack_from(data, self._offset)
@@ -253,7 +261,7 @@ class FixedJointState:
         if vals[0] != n or vals[n + 1] != n or vals[2 * n + 2] != n:
             return None
         arr = np.array(vals, dtype=np.float64)
-        return sec, nsec, arr[1:n + 1], arr[n + 2:2 * n + 2], arr[2 * n + 3:]
+        return sec, nsec, arr[1 : n + 1], arr[n + 2 : 2 * n + 2], arr[2 * n + 3 :]
 
 
 class FixedCommand:
@@ -290,8 +298,8 @@ class FixedCommand:
         raw = label.encode("ascii")
         n = self.n
         return self._struct(len(raw)).pack(
-            HEADER, 2, 6, b"joint\x00", n, n, len(raw) + 1, raw + b"\x00", 1, 1, 0, n,
-            *tau.tolist())
+            HEADER, 2, 6, b"joint\x00", n, n, len(raw) + 1, raw + b"\x00", 1, 1, 0, n, *tau.tolist()
+        )
 
     def decode(self, data: bytes) -> tuple[str, FloatArray] | None:
         """(stamp label, data) when ``data`` has exactly this layout, else None."""
@@ -309,3 +317,157 @@ class FixedCommand:
             return None
         label = v[7][:-1].decode("ascii", errors="replace")
         return label, np.array(v[12:], dtype=np.float64)
+
+
+def _point_dtype(n: int) -> np.dtype:
+    """One JointTrajectoryPoint of n joints (empty effort) starting 4 mod 8 past the header."""
+    return np.dtype(
+        {
+            "names": ["np", "pos", "nv", "vel", "na", "acc", "ne", "sec", "nsec"],
+            "formats": [
+                "<u4",
+                ("<f8", (n,)),
+                "<u4",
+                ("<f8", (n,)),
+                "<u4",
+                ("<f8", (n,)),
+                "<u4",
+                "<i4",
+                "<u4",
+            ],
+            "offsets": [
+                0,
+                4,
+                4 + 8 * n,
+                12 + 8 * n,
+                12 + 16 * n,
+                20 + 16 * n,
+                20 + 24 * n,
+                24 + 24 * n,
+                28 + 24 * n,
+            ],
+            "itemsize": 32 + 24 * n,
+        }
+    )
+
+
+def encode_trajectory(
+    sec: int,
+    nanosec: int,
+    names: Sequence[str],
+    q: FloatArray,
+    dq: FloatArray,
+    ddq: FloatArray,
+    offsets_ns: Sequence[int],
+) -> bytes:
+    """trajectory_msgs/JointTrajectory bytes: rows of q, q̇, q̈ (P, n), point times [ns].
+
+    Points after the first share one layout and are written as one numpy structured block.
+    """
+    w = Writer()
+    w.time(sec, nanosec)
+    w.string("")
+    w.u32(len(names))
+    for name in names:
+        w.string(name)
+    count = q.shape[0]
+    w.u32(count)
+    first = 0
+    if count and (len(w.buf) - 4) % 8 == 0:  # first point starts 0 mod 8: write it plainly
+        w.doubles(q[0])
+        w.doubles(dq[0])
+        w.doubles(ddq[0])
+        w.u32(0)
+        off = int(offsets_ns[0])
+        w.time(off // 1_000_000_000, off % 1_000_000_000)
+        first = 1
+    rest = count - first
+    if rest:
+        n = q.shape[1]
+        block = np.zeros(rest, dtype=_point_dtype(n))
+        block["np"] = block["nv"] = block["na"] = n
+        block["pos"], block["vel"], block["acc"] = q[first:], dq[first:], ddq[first:]
+        t = np.asarray(offsets_ns[first:], dtype=np.int64)
+        block["sec"], block["nsec"] = t // 1_000_000_000, t % 1_000_000_000
+        w.buf += block.tobytes()
+    return w.bytes()
+
+
+def decode_trajectory(
+    data: bytes,
+) -> tuple[tuple[int, int], list[str], list[tuple[FloatArray, FloatArray, FloatArray, int]]]:
+    """((sec, nanosec), joint names, [(positions, velocities, accelerations, t_ns)...])."""
+    r = Reader(data)
+    stamp = r.time()
+    r.string()
+    names = r.strings()
+    points = []
+    for _ in range(r.u32()):
+        pos, vel, acc = r.doubles(), r.doubles(), r.doubles()
+        r.doubles()  # effort
+        sec, nsec = r.time()
+        points.append((pos, vel, acc, sec * 1_000_000_000 + nsec))
+    return stamp, names, points
+
+
+def decode_trajectory_arrays(
+    data: bytes,
+    n: int,
+) -> tuple[tuple[int, int], list[str], FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+    """JointTrajectory bytes as arrays: (stamp, names, q (P, n), q̇, q̈, point times [ns]).
+
+    Points of n positions/velocities/accelerations and no effort are read in one numpy view
+    (every point after the first has the same layout); anything else goes through the generic
+    :func:`decode_trajectory` and raises CdrError when the sizes are not n.
+    """
+    r = Reader(data)
+    stamp = r.time()
+    r.string()
+    names = r.strings()
+    count = r.u32()
+    rows: list[tuple[FloatArray, FloatArray, FloatArray, int]] = []
+    if count and (r.pos - 4) % 8 == 0:  # the first point is laid out differently: read it
+        pos, vel, acc = r.doubles(), r.doubles(), r.doubles()
+        r.doubles()
+        sec, nsec = r.time()
+        rows.append((pos, vel, acc, sec * 1_000_000_000 + nsec))
+    rest = count - len(rows)
+    dt = _point_dtype(n)
+    if rest and 0 <= len(data) - (r.pos + rest * dt.itemsize) < 8:  # (trailing padding)
+        block = np.frombuffer(data, dtype=dt, count=rest, offset=r.pos)
+        if (
+            (block["np"] == n) & (block["nv"] == n) & (block["na"] == n) & (block["ne"] == 0)
+        ).all():
+            q, dq, ddq = block["pos"], block["vel"], block["acc"]
+            t = block["sec"].astype(np.int64) * 1_000_000_000 + block["nsec"]
+            if rows:
+                p0 = rows[0]
+                if not (p0[0].size == p0[1].size == p0[2].size == n):
+                    raise CdrError("trajectory point sizes differ from the joint count")
+                q = np.vstack([p0[0], q])
+                dq = np.vstack([p0[1], dq])
+                ddq = np.vstack([p0[2], ddq])
+                t = np.concatenate([[p0[3]], t])
+            return (
+                stamp,
+                names,
+                q.astype(np.float64),
+                dq.astype(np.float64),
+                ddq.astype(np.float64),
+                t,
+            )
+    stamp, names, points = decode_trajectory(data)
+    for pos, vel, acc, _ in points:
+        if not (pos.size == vel.size == acc.size == n):
+            raise CdrError("trajectory point sizes differ from the joint count")
+    if not points:
+        empty = np.zeros((0, n))
+        return stamp, names, empty, empty.copy(), empty.copy(), np.zeros(0, dtype=np.int64)
+    return (
+        stamp,
+        names,
+        np.array([p[0] for p in points]),
+        np.array([p[1] for p in points]),
+        np.array([p[2] for p in points]),
+        np.array([p[3] for p in points], dtype=np.int64),
+    )

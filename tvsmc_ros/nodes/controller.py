@@ -36,8 +36,13 @@ leaving ``atvsmc`` and restored when switching back (:data:`CARRY_OVER`). Switch
 general. A switch to another family (ctpd, anftsmc, aitsmc) starts that law afresh.
 
 Realtime: the controller computes on each new state (event-driven) rather than on its own
-timer: the plant's loop already paces samples at h, so an own timer would add up to one period
-of latency and a second, drifting clock (bench/bench_realtime.py measures the resulting rate).
+timer. The plant's loop already paces the samples at h on absolute deadlines; an own timer
+would add up to one period of latency, a second clock drifting against the plant's, and rcl
+timers drop late ticks. bench/bench_realtime.py measures the resulting command rate and period
+error against a bare 1 kHz rclpy timer (the timer-driven alternative itself was not built or
+measured). The state subscription keeps only the newest sample, so after a stall the backlog
+is skipped instead of answered late. When ``/reference`` goes stale the law tracks a hold of
+the position measured at that moment (``safe_hold`` = 1) until a fresh window re-arms it.
 """
 
 from __future__ import annotations
@@ -99,26 +104,44 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("controller")
-        self.mode = str(declare(self, "mode", "rtvsmc", f"control law: {', '.join(MODES)}",
-                                read_only=False))
+        self.mode = str(
+            declare(self, "mode", "rtvsmc", f"control law: {', '.join(MODES)}", read_only=False)
+        )
         self.values = declare_config(self)
         gravity_form = str(declare(self, "gravity_form", "printed", "eq 74 gravity form"))
         one_of("gravity_form", gravity_form, GRAVITY_FORMS)
-        self.joint_names = [str(v) for v in declare(
-            self, "joint_names", ["joint1", "joint2"], "joint names, in order")]
+        self.joint_names = [
+            str(v)
+            for v in declare(self, "joint_names", ["joint1", "joint2"], "joint names, in order")
+        ]
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
-        self.state_timeout = positive("state_timeout", declare(
-            self, "state_timeout", 0.02, "realtime: refuse states older than this [s]",
-            read_only=False))
-        self.reference_timeout = positive("reference_timeout", declare(
-            self, "reference_timeout", 1.0,
-            "realtime: no command when /reference is silent this long [s]", read_only=False))
+        self.state_timeout = positive(
+            "state_timeout",
+            declare(
+                self,
+                "state_timeout",
+                0.02,
+                "realtime: refuse states older than this [s]",
+                read_only=False,
+            ),
+        )
+        self.reference_timeout = positive(
+            "reference_timeout",
+            declare(
+                self,
+                "reference_timeout",
+                1.0,
+                "realtime: no command when /reference is silent this long [s]",
+                read_only=False,
+            ),
+        )
         self.period_ns = 0
         self.model = TwoLinkArm.nominal(gravity_form)
         if len(self.joint_names) != self.model.n_joints:
-            raise ConfigError("joint_names", self.joint_names,
-                              f"must name {self.model.n_joints} joints")
+            raise ConfigError(
+                "joint_names", self.joint_names, f"must name {self.model.n_joints} joints"
+            )
         self.config = build_config(self.mode, self.values)
         self.ctrl = build_controller(self.mode, self.model, self.config)
         self._carried: dict[str, dict[str, Any]] = {}
@@ -133,14 +156,16 @@ class ControllerNode(Node):
         self._hold: np.ndarray | None = None
         self._warm_up()
         self._cmd_pub = self.create_publisher(
-            Float64MultiArray, "/effort_controller/commands", STREAM_QOS)
+            Float64MultiArray, "/effort_controller/commands", STREAM_QOS
+        )
         self._diag_pub = self.create_publisher(Float64MultiArray, "/tvsmc/diagnostics", STREAM_QOS)
-        self.create_subscription(JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS)
+        self.create_subscription(
+            JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS, raw=True
+        )
         self._states = StateCodec(self.joint_names)
         self._commands = CommandCodec(self.model.n_joints)
         state_qos = LATEST_QOS if self.time_mode == "realtime" else STREAM_QOS
-        self.create_subscription(JointState, "/joint_states", self._on_state, state_qos,
-                                 raw=True)
+        self.create_subscription(JointState, "/joint_states", self._on_state, state_qos, raw=True)
         self.create_service(Trigger, "~/rearm", self._on_rearm)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accept)
@@ -187,7 +212,8 @@ class ControllerNode(Node):
         self.values = values
         self._pending = (mode, cfg, rearm)
         self.get_logger().info(
-            f"parameters {sorted(names)} accepted (next step{', re-arm' if rearm else ''})")
+            f"parameters {sorted(names)} accepted (next step{', re-arm' if rearm else ''})"
+        )
 
     def _apply_pending(self) -> None:
         assert self._pending is not None
@@ -218,8 +244,9 @@ class ControllerNode(Node):
             new.A = old.A.copy()  # type: ignore[attr-defined]
         else:
             new.request_rearm()
-        self.get_logger().info(f"mode {self.mode} -> {mode}"
-                               f"{' (re-armed)' if new.t0 is None or rearm else ''}")
+        self.get_logger().info(
+            f"mode {self.mode} -> {mode}{' (re-armed)' if new.t0 is None or rearm else ''}"
+        )
         self.ctrl = new
         self.mode = mode
 
@@ -235,11 +262,12 @@ class ControllerNode(Node):
     def _reject(self, reason: str) -> None:
         self.rejected += 1
         self.get_logger().warning(
-            f"input refused ({self.rejected} so far): {reason}", throttle_duration_sec=_WARN_PERIOD)
+            f"input refused ({self.rejected} so far): {reason}", throttle_duration_sec=_WARN_PERIOD
+        )
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
+    def _on_reference(self, data: bytes) -> None:
         try:
-            window = ReferenceWindow.from_msg(msg, self.joint_names)
+            window = ReferenceWindow.from_bytes(data, self.joint_names)
         except MessageError as exc:
             self._reject(f"reference: {exc}")
             return
@@ -287,14 +315,19 @@ class ControllerNode(Node):
         tau_max = float(getattr(self.config, "tau_max", np.inf))
         saturated = (np.abs(out.tau_unsat) > tau_max) | (np.abs(out.tau_unsat - out.tau_cmd) > 1e-9)
         rows: dict[str, Any] = {
-            "e1": out.e1, "e2": out.e2, "s": out.s, "z": out.z, "tau_unsat": out.tau_unsat,
-            "tau_cmd": out.tau_cmd, "saturated": saturated.astype(np.float64),
-            "t_manoeuvre": out.t_manoeuvre, **out.scalars,
+            "e1": out.e1,
+            "e2": out.e2,
+            "s": out.s,
+            "z": out.z,
+            "tau_unsat": out.tau_unsat,
+            "tau_cmd": out.tau_cmd,
+            "saturated": saturated.astype(np.float64),
+            "t_manoeuvre": out.t_manoeuvre,
+            **out.scalars,
             "rejected_inputs": float(self.rejected),
             "safe_hold": float(self._hold is not None),
         }
         self._diag_pub.publish(diagnostics_bytes(state.t_ns, self.mode, self.joint_names, rows))
-
 
     def _reference(self, q: np.ndarray, t_ns: int, realtime: bool) -> ReferenceSample | None:
         """The reference at ``t_ns``; realtime: a safe hold of ``q`` when /reference is stale.
@@ -305,8 +338,9 @@ class ControllerNode(Node):
         the reference went stale (``safe_hold`` = 1 in the diagnostics) instead of stale data.
         """
         fresh = self._ref_at >= 0 and time.monotonic() - self._ref_at <= self.reference_timeout
-        ref = self.refs.lookup(t_ns, allow_extrapolation=realtime) if fresh or not realtime \
-            else None
+        ref = (
+            self.refs.lookup(t_ns, allow_extrapolation=realtime) if fresh or not realtime else None
+        )
         if ref is not None:
             if self._hold is not None:
                 self._hold = None
@@ -315,7 +349,8 @@ class ControllerNode(Node):
             return ref
         if not realtime or self._ref_at < 0:
             self.get_logger().info(
-                f"waiting for a reference at t={t_ns} ns", throttle_duration_sec=_WARN_PERIOD)
+                f"waiting for a reference at t={t_ns} ns", throttle_duration_sec=_WARN_PERIOD
+            )
             return None
         if self._hold is None:
             self._hold = q.copy()

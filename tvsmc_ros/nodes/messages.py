@@ -161,7 +161,7 @@ def read_diagnostics(msg: Float64MultiArray) -> tuple[int, dict[str, FloatArray]
     dims = msg.layout.dim
     if len(dims) < 3 or not dims[0].label.startswith("fields="):
         raise MessageError("not a diagnostics layout")
-    names = dims[0].label[len("fields="):].split(",")
+    names = dims[0].label[len("fields=") :].split(",")
     n = int(dims[1].size)
     t_ns = parse_stamp_label(dims[2].label)
     if t_ns is None:
@@ -234,6 +234,23 @@ class ReferenceWindow:
             raise MessageError("reference points are not strictly increasing in time")
         return cls(time_to_ns(msg.header.stamp), offsets, q, dq, ddq)
 
+    @classmethod
+    def from_bytes(cls, data: bytes, names: Sequence[str]) -> ReferenceWindow:
+        """Validate serialized JointTrajectory bytes (same rules as :meth:`from_msg`)."""
+        try:
+            (sec, nsec), got, q, dq, ddq, offsets = cdr.decode_trajectory_arrays(data, len(names))
+        except (cdr.CdrError, UnicodeDecodeError) as exc:
+            raise MessageError(f"malformed reference: {exc}") from None
+        if got != list(names):
+            raise MessageError(f"reference joints {got} differ from {list(names)}")
+        if q.shape[0] == 0:
+            raise MessageError("reference window has no points")
+        if not (np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(ddq).all()):
+            raise MessageError("reference window contains NaN or inf")
+        if q.shape[0] > 1 and not (np.diff(offsets) > 0).all():
+            raise MessageError("reference points are not strictly increasing in time")
+        return cls(join_ns(sec, nsec), offsets, q, dq, ddq)
+
     def index_at(self, t_ns: int) -> int | None:
         """Index of the point exactly at ``t_ns``, else None."""
         i = int(np.searchsorted(self.offsets_ns, t_ns - self.t0_ns))
@@ -286,8 +303,12 @@ class StateCodec:
                     effort = np.zeros(n)
         except (cdr.CdrError, UnicodeDecodeError) as exc:
             raise MessageError(f"malformed JointState: {exc}") from None
-        return StateSample(join_ns(sec, nsec), _check("position", q, n),
-                           _check("velocity", dq, n), _check("effort", effort, n))
+        return StateSample(
+            join_ns(sec, nsec),
+            _check("position", q, n),
+            _check("velocity", dq, n),
+            _check("effort", effort, n),
+        )
 
 
 class CommandCodec:
@@ -341,3 +362,17 @@ def diagnostics_bytes(
         (f"controller={mode}", 1, 1),
     ]
     return cdr.encode_multiarray(dims, data.ravel())
+
+
+def reference_bytes(
+    t0_ns: int,
+    period_ns: int,
+    names: Sequence[str],
+    q: FloatArray,
+    dq: FloatArray,
+    ddq: FloatArray,
+) -> bytes:
+    """Bytes of :func:`reference_window` (same message)."""
+    sec, nsec = split_ns(t0_ns)
+    offsets = [i * period_ns for i in range(q.shape[0])]
+    return cdr.encode_trajectory(sec, nsec, names, q, dq, ddq, offsets)

@@ -24,6 +24,8 @@ realtime
     trajectory's grid. The latest command is held; when its stamp is older than
     ``command_timeout`` the torque is zero.
 
+With ``wait_for_start`` the plant also waits for a call of its ``~/start`` service
+(std_srvs/Trigger) before step 0 (``tvsmc run`` starts it once the recorder is subscribed).
 A malformed command (wrong length, NaN/inf, no stamp label) is refused with a throttled warning
 and never applied. Parameters are read-only at runtime (structural).
 """
@@ -42,6 +44,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from tvsmc_ros.core.config import ConfigError, finite, one_of, positive
 from tvsmc_ros.core.disturbance import Disturbance
@@ -76,8 +79,11 @@ class PlantNode(Node):
         )
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_QOS)
         self._cmd_sub = self.create_subscription(
-            Float64MultiArray, "/effort_controller/commands", self._on_command,
-            STREAM_QOS if self.lockstep else LATEST_QOS, raw=True,
+            Float64MultiArray,
+            "/effort_controller/commands",
+            self._on_command,
+            STREAM_QOS if self.lockstep else LATEST_QOS,
+            raw=True,
         )
         self._states = StateCodec(self.joint_names)
         self._commands = CommandCodec(self.n_joints)
@@ -92,6 +98,8 @@ class PlantNode(Node):
         self._held: tuple[int, np.ndarray] | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._start_requested = False
+        self.create_service(Trigger, "~/start", self._on_start)
         self._warm_up()
         self.get_logger().info(
             f"ready: {self.time_mode}, h={self.period_ns} ns, RK4 {self.plant.step_ns} ns, "
@@ -103,31 +111,48 @@ class PlantNode(Node):
     def _read_parameters(self) -> None:
         gravity_form = str(declare(self, "gravity_form", "printed", "eq 74 gravity form"))
         one_of("gravity_form", gravity_form, GRAVITY_FORMS)
-        factor = positive("plant_factor", declare(
-            self, "plant_factor", 1.2, "true-plant mass/inertia factor (eq 76) [-]"))
+        factor = positive(
+            "plant_factor",
+            declare(self, "plant_factor", 1.2, "true-plant mass/inertia factor (eq 76) [-]"),
+        )
         enabled = bool(declare(self, "disturbance.enabled", True, "eq 77 disturbance on/off"))
         scale = float(declare(self, "disturbance.scale", 1.0, "eq 77 disturbance factor [-]"))
-        step = positive("integration_step", declare(
-            self, "integration_step", 1e-4, "RK4 step [s]"))
-        period = positive("control_period", declare(
-            self, "control_period", 1e-3, "control period h [s]"))
+        step = positive("integration_step", declare(self, "integration_step", 1e-4, "RK4 step [s]"))
+        period = positive(
+            "control_period", declare(self, "control_period", 1e-3, "control period h [s]")
+        )
         limit = float(declare(self, "effort_limit", 50.0, "actuator clip [N m] (inf: none)"))
-        self.joint_names = [str(v) for v in declare(
-            self, "joint_names", ["joint1", "joint2"], "joint names, in order")]
+        self.joint_names = [
+            str(v)
+            for v in declare(self, "joint_names", ["joint1", "joint2"], "joint names, in order")
+        ]
         q0 = declare(self, "initial_q", [1.0, 1.5], "initial joint positions [rad]")
         dq0 = declare(self, "initial_dq", [0.0, -2.0], "initial joint velocities [rad/s]")
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
-        duration = finite("duration", declare(
-            self, "duration", 0.0, "run length [s] (0: forever)"))
+        duration = finite("duration", declare(self, "duration", 0.0, "run length [s] (0: forever)"))
         if duration < 0:
             raise ConfigError("duration", duration, "must be >= 0 (0: forever)")
-        self.exit_on_done = bool(declare(
-            self, "exit_on_done", True, "exit 0 when duration has elapsed"))
-        self.command_timeout = positive("command_timeout", declare(
-            self, "command_timeout", 0.05, "realtime: zero torque after this command age [s]"))
-        self.resend_timeout = positive("resend_timeout", declare(
-            self, "resend_timeout", 0.5, "lockstep: re-send an unanswered sample after [wall s]"))
+        self.exit_on_done = bool(
+            declare(self, "exit_on_done", True, "exit 0 when duration has elapsed")
+        )
+        self.command_timeout = positive(
+            "command_timeout",
+            declare(
+                self, "command_timeout", 0.05, "realtime: zero torque after this command age [s]"
+            ),
+        )
+        self.wait_for_start = bool(
+            declare(
+                self, "wait_for_start", False, "start only after a ~/start (std_srvs/Trigger) call"
+            )
+        )
+        self.resend_timeout = positive(
+            "resend_timeout",
+            declare(
+                self, "resend_timeout", 0.5, "lockstep: re-send an unanswered sample after [wall s]"
+            ),
+        )
         self.period_ns = to_ns(period)
         step_ns = to_ns(step)
         if self.period_ns % step_ns != 0:
@@ -147,8 +172,14 @@ class PlantNode(Node):
 
     def _warm_up(self) -> None:
         """Compile (or load from cache) the RK4 kernel before declaring readiness."""
-        probe = Plant(self.plant.model, self.plant.disturbance, step_ns=self.plant.step_ns,
-                      effort_limit=self.plant.effort_limit, q0=self.plant.q, dq0=self.plant.dq)
+        probe = Plant(
+            self.plant.model,
+            self.plant.disturbance,
+            step_ns=self.plant.step_ns,
+            effort_limit=self.plant.effort_limit,
+            q0=self.plant.q,
+            dq0=self.plant.dq,
+        )
         probe.advance(0, self.period_ns, np.zeros(self.n_joints))
 
     @property
@@ -175,7 +206,7 @@ class PlantNode(Node):
         if self.done:
             return
         if not self.started:
-            if self.controller_matched():
+            if self.controller_matched() and (self._start_requested or not self.wait_for_start):
                 self.started = True
                 self._started_at = time.monotonic()
                 if self.lockstep:
@@ -187,8 +218,22 @@ class PlantNode(Node):
         if self.lockstep and time.monotonic() - self._sent_at > self.resend_timeout:
             self.get_logger().warning(
                 f"no command for t={self.k * self.period_ns} ns after "
-                f"{self.resend_timeout} s: re-sending", throttle_duration_sec=_WARN_PERIOD)
+                f"{self.resend_timeout} s: re-sending",
+                throttle_duration_sec=_WARN_PERIOD,
+            )
             self._publish_sample(self.k * self.period_ns)
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/start``: begin step 0 as soon as the controller is matched (``wait_for_start``)."""
+        if self.done:
+            response.success, response.message = False, "the run has already finished"
+        else:
+            self._start_requested = True
+            response.success = True
+            response.message = (
+                "already running" if self.started else "starting once the controller is matched"
+            )
+        return response
 
     def _refuse(self, reason: str) -> None:
         self.refused += 1
@@ -250,6 +295,9 @@ class PlantNode(Node):
         mono0 = time.monotonic_ns() + (epoch - sys_now)
         k = 0
         try:
+            delay = mono0 - time.monotonic_ns()
+            if delay > 0:
+                time.sleep(delay / 1e9)  # sample 0 is published at its own time
             while not self._stop.is_set() and rclpy.ok():
                 self._publish_realtime(epoch + k * h)
                 due = mono0 + (k + 1) * h
@@ -257,6 +305,8 @@ class PlantNode(Node):
                 if delay > 0:
                     time.sleep(delay / 1e9)
                 k_now = max(k + 1, (time.monotonic_ns() - mono0) // h)
+                if self.n_steps:
+                    k_now = min(k_now, self.n_steps)
                 while k < k_now:
                     tau = self._torque_for(epoch + k * h)
                     self.effort = self.plant.advance(k * h, h, tau)
@@ -288,8 +338,13 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         node = PlantNode()
         plant = node
-        spin_loop(plant, make_executor(), poll=plant.poll,
-                  done=lambda: plant.done and plant.exit_on_done, timeout=0.005)
+        spin_loop(
+            plant,
+            make_executor(),
+            poll=plant.poll,
+            done=lambda: plant.done and plant.exit_on_done,
+            timeout=0.005,
+        )
         if plant.done:
             linger = time.monotonic() + 0.5  # let reliable writers deliver the last samples
             spin_loop(plant, make_executor(), done=lambda: time.monotonic() > linger)

@@ -42,7 +42,7 @@ from tvsmc_ros.nodes.common import (
     spin_loop,
     time_to_ns,
 )
-from tvsmc_ros.nodes.messages import reference_window
+from tvsmc_ros.nodes.messages import reference_bytes
 from tvsmc_ros.nodes.params import declare
 
 TIME_MODES = ("lockstep", "realtime")
@@ -80,16 +80,24 @@ class TrajectoryNode(Node):
                 for name, (default, desc) in opts.items()
             }
         self.reference = make_reference(self.profile, **options[self.profile])
-        self.period_ns = to_ns(positive("control_period", declare(
-            self, "control_period", 1e-3, "control period h [s]")))
+        self.period_ns = to_ns(
+            positive(
+                "control_period", declare(self, "control_period", 1e-3, "control period h [s]")
+            )
+        )
         self.points = int(declare(self, "preview_points", 200, "points per window [-]"))
         if self.points < 2:
             raise ConfigError("preview_points", self.points, "must be >= 2")
-        self.joint_names = [str(v) for v in declare(
-            self, "joint_names", ["joint1", "joint2"], "joint names, in order")]
+        self.joint_names = [
+            str(v)
+            for v in declare(self, "joint_names", ["joint1", "joint2"], "joint names, in order")
+        ]
         if len(self.joint_names) != self.reference.n_joints:
-            raise ConfigError("joint_names", self.joint_names,
-                              f"must name the profile's {self.reference.n_joints} joints")
+            raise ConfigError(
+                "joint_names",
+                self.joint_names,
+                f"must name the profile's {self.reference.n_joints} joints",
+            )
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
         self.published = 0
@@ -120,7 +128,7 @@ class TrajectoryNode(Node):
         for i in range(self.points):
             t_ns = (k0 + i) * h
             q[i], dq[i], ddq[i] = self.reference.sample((t_ns - self.epoch_ns) / 1e9)
-        self._pub.publish(reference_window(k0 * h, h, self.joint_names, q, dq, ddq))
+        self._pub.publish(reference_bytes(k0 * h, h, self.joint_names, q, dq, ddq))
         self.window_k0 = k0
         self.published += 1
 

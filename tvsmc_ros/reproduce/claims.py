@@ -51,15 +51,28 @@ def prescribed_time(reports: Mapping[str, BagReport]) -> Claim:
         after = max(m.max_e1_after_tf)
         ok_at_tf &= at_tf < TOL
         ok_all &= after < TOL
-        lines.append(f"{n} (tf={m.tf:g} s): |e1(tf)| = {_fmt(m.e1_at_tf, 'rad')}, "
-                     f"max |e1| after tf = {_fmt(m.max_e1_after_tf, 'rad')}")
+        lines.append(
+            f"{n} (tf={m.tf:g} s): |e1(tf)| = {_fmt(m.e1_at_tf, 'rad')}, "
+            f"max |e1| after tf = {_fmt(m.max_e1_after_tf, 'rad')}"
+        )
     verdict = "reproduced" if ok_all else ("reproduced in part" if ok_at_tf else "not reproduced")
-    reason = "" if ok_all else (
-        "the error is small at tf but exceeds the tolerance later" if ok_at_tf
-        else "the error is not below the tolerance at tf")
-    return Claim("prescribed_time",
-                 f"tracking errors reach zero at the prescribed time tf (tolerance {TOL:g} rad) "
-                 "and stay there", verdict, "; ".join(lines), reason)
+    reason = (
+        ""
+        if ok_all
+        else (
+            "the error is small at tf but exceeds the tolerance later"
+            if ok_at_tf
+            else "the error is not below the tolerance at tf"
+        )
+    )
+    return Claim(
+        "prescribed_time",
+        f"tracking errors reach zero at the prescribed time tf (tolerance {TOL:g} rad) "
+        "and stay there",
+        verdict,
+        "; ".join(lines),
+        reason,
+    )
 
 
 def no_reaching_phase(reports: Mapping[str, BagReport]) -> Claim:
@@ -80,19 +93,27 @@ def no_reaching_phase(reports: Mapping[str, BagReport]) -> Claim:
         sat_ms = float(np.any(sat[win] > 0.5, axis=1).sum()) if sat is not None else math.nan
         exact0 &= s0 == 0.0
         stays &= smax < S_TOL
-        lines.append(f"{n}: |s(t0)| = {s0:.3g} rad/s, max |s| on [t0, t0+tf] = {smax:.3g} rad/s, "
-                     f"{sat_ms:.0f} saturated samples")
+        lines.append(
+            f"{n}: |s(t0)| = {s0:.3g} rad/s, max |s| on [t0, t0+tf] = {smax:.3g} rad/s, "
+            f"{sat_ms:.0f} saturated samples"
+        )
     if exact0 and stays:
         verdict, reason = "reproduced", ""
     elif exact0:
         verdict = "reproduced in part"
-        reason = ("s(t0) = 0 exactly (A from eq 14), but s leaves zero while the torque demand "
-                  "exceeds tau_max at the start (saturation, NOTES.md) and returns afterwards")
+        reason = (
+            "s(t0) = 0 exactly (A from eq 14), but s leaves zero while the torque demand "
+            "exceeds tau_max at the start (saturation, NOTES.md) and returns afterwards"
+        )
     else:
         verdict, reason = "not reproduced", "s(t0) is not zero"
-    return Claim("no_reaching_phase",
-                 f"global sliding mode: s = 0 on [t0, t0+tf] (tolerance {S_TOL:g} rad/s)",
-                 verdict, "; ".join(lines), reason)
+    return Claim(
+        "no_reaching_phase",
+        f"global sliding mode: s = 0 on [t0, t0+tf] (tolerance {S_TOL:g} rad/s)",
+        verdict,
+        "; ".join(lines),
+        reason,
+    )
 
 
 def torque_limit(reports: Mapping[str, BagReport]) -> Claim:
@@ -104,9 +125,13 @@ def torque_limit(reports: Mapping[str, BagReport]) -> Claim:
         m = reports[n].metrics
         ok &= max(m.peak_tau) <= m.tau_max
         lines.append(f"{n}: peak |tau| = {_fmt(m.peak_tau, 'N m')} (tau_max {m.tau_max:g})")
-    return Claim("torque_limit", "the control torque never exceeds 50 N m",
-                 "reproduced" if ok else "not reproduced", "; ".join(lines),
-                 "" if ok else "a commanded torque exceeded tau_max")
+    return Claim(
+        "torque_limit",
+        "the control torque never exceeds 50 N m",
+        "reproduced" if ok else "not reproduced",
+        "; ".join(lines),
+        "" if ok else "a commanded torque exceeded tau_max",
+    )
 
 
 def smooth_input(reports: Mapping[str, BagReport]) -> Claim:
@@ -116,11 +141,14 @@ def smooth_input(reports: Mapping[str, BagReport]) -> Claim:
     ci = {n: reports[n].metrics.chattering_index for n in names}
     lines = [f"{n}: chattering index {_fmt(ci[n], 'N m/s')}" for n in names]
     best = all(ci["atvsmc"][j] <= min(ci[n][j] for n in names) for j in range(len(ci["atvsmc"])))
-    return Claim("smooth_input",
-                 "the proposed ATVSMC gives a smooth torque, with less switching than ANFTSMC and "
-                 "AITSMC (chattering index = total variation of tau per second)",
-                 "reproduced" if best else "not reproduced", "; ".join(lines),
-                 "" if best else "another controller has a lower chattering index on a joint")
+    return Claim(
+        "smooth_input",
+        "the proposed ATVSMC gives a smooth torque, with less switching than ANFTSMC and "
+        "AITSMC (chattering index = total variation of tau per second)",
+        "reproduced" if best else "not reproduced",
+        "; ".join(lines),
+        "" if best else "another controller has a lower chattering index on a joint",
+    )
 
 
 def _ranking(table: Mapping[str, tuple[float, ...]], col: int) -> list[str]:
@@ -138,38 +166,53 @@ def ranking(window_reports: Mapping[str, BagReport], what: str) -> Claim:
         ours = _ranking({n: measured[n] for n in names}, j)
         paper = _ranking({n: PAPER_TABLE1[n][(0 if what == "iae" else 2) + j] for n in names}, 0)
         same &= ours == paper
-        lines.append(f"joint {j + 1}: measured {' < '.join(ours)} "
-                     f"({', '.join(f'{n} {measured[n][j]:.3g}' for n in ours)}); "
-                     f"paper {' < '.join(paper)}")
+        lines.append(
+            f"joint {j + 1}: measured {' < '.join(ours)} "
+            f"({', '.join(f'{n} {measured[n][j]:.3g}' for n in ours)}); "
+            f"paper {' < '.join(paper)}"
+        )
     if what == "iae":
         verdict = "reproduced" if same else "not reproduced"
         reason = "" if same else "the measured order differs from Table 1"
     else:
         verdict = "reproduced in part" if same else "not reproduced"
-        reason = ("ISV is reported as ∫tau² dt in SI units [N² m² s]; the paper's 0.1-0.5 values "
-                  "cannot be that quantity (NOTES.md), so only the order can be compared"
-                  + ("" if same else "; and the order differs"))
-    return Claim(key, f"{what.upper()} over [0, tf]: ATVSMC lowest (Table 1)", verdict,
-                 "; ".join(lines), reason)
+        reason = (
+            "ISV is reported as ∫tau² dt in SI units [N² m² s]; the paper's 0.1-0.5 values "
+            "cannot be that quantity (NOTES.md), so only the order can be compared"
+            + ("" if same else "; and the order differs")
+        )
+    return Claim(
+        key,
+        f"{what.upper()} over [0, tf]: ATVSMC lowest (Table 1)",
+        verdict,
+        "; ".join(lines),
+        reason,
+    )
 
 
 def n_effect(reports: Mapping[str, BagReport]) -> Claim:
     names = [n for n in ("rtvsmc_n2", "rtvsmc_n3", "rtvsmc_n4", "rtvsmc") if n in reports]
     if len(names) < 2:
         return Claim("n_effect", "a bigger n converges faster", "not run", "")
+
     # time to |e1| < 0.1 rad (convergence rate, before tf), per joint
     def t_below(r: BagReport, thr: float = 0.1) -> float:
         tm = r.series.t - r.series.t0
         bad = np.any(np.abs(r.series.e1) >= thr, axis=1)
         idx = np.nonzero(bad)[0]
         return float(tm[idx[-1] + 1]) if idx.size and idx[-1] + 1 < tm.size else float(tm[0])
+
     times = [(reports[n], t_below(reports[n])) for n in names]
     lines = [f"{n}: |e1| < 0.1 rad from {t:.3f} s" for n, (_, t) in zip(names, times, strict=True)]
     ts = [t for _, t in times]
     mono = all(a >= b for a, b in zip(ts, ts[1:], strict=False))
-    return Claim("n_effect", "a bigger n gives a quicker convergence (figs 9-10; n = 2, 3, 4, 5)",
-                 "reproduced" if mono else "not reproduced", "; ".join(lines),
-                 "" if mono else "the time to reach 0.1 rad does not decrease with n")
+    return Claim(
+        "n_effect",
+        "a bigger n gives a quicker convergence (figs 9-10; n = 2, 3, 4, 5)",
+        "reproduced" if mono else "not reproduced",
+        "; ".join(lines),
+        "" if mono else "the time to reach 0.1 rad does not decrease with n",
+    )
 
 
 def gravity_form(reports: Mapping[str, BagReport]) -> Claim:
@@ -180,14 +223,17 @@ def gravity_form(reports: Mapping[str, BagReport]) -> Claim:
     for n in names:
         m = reports[n].metrics
         fails |= not max(m.max_e1_after_tf) < TOL
-        lines.append(f"{n}: max |e1| after tf = {_fmt(m.max_e1_after_tf, 'rad')}, "
-                     f"saturated fraction {_fmt(m.saturated_fraction)}")
+        lines.append(
+            f"{n}: max |e1| after tf = {_fmt(m.max_e1_after_tf, 'rad')}, "
+            f"saturated fraction {_fmt(m.saturated_fraction)}"
+        )
     verdict = "reproduced" if fails else "not reproduced"
     return Claim(
         "gravity_form",
         "the paper's results need the gravity term as printed (cos q2): with the physical form "
         "(cos q1) and the +20 % plant, gravity alone needs more than tau_max on joint 1 (NOTES.md)",
-        verdict, "; ".join(lines),
+        verdict,
+        "; ".join(lines),
         "" if fails else "the physical form also met tf: the infeasibility argument did not bite",
     )
 
@@ -195,8 +241,9 @@ def gravity_form(reports: Mapping[str, BagReport]) -> Claim:
 def adaptive_settles(reports: Mapping[str, BagReport]) -> Claim:
     r = reports.get("atvsmc")
     if r is None or "d0" not in r.series.fields:
-        return Claim("adaptive_settles", "the estimates settle to constants (fig 16)",
-                     "not run", "")
+        return Claim(
+            "adaptive_settles", "the estimates settle to constants (fig 16)", "not run", ""
+        )
     tm = r.series.t - r.series.t0
     last = tm >= tm[-1] - 1.0
     rel = []
@@ -206,12 +253,17 @@ def adaptive_settles(reports: Mapping[str, BagReport]) -> Claim:
         rel.append(change / max(abs(float(v[-1])), 1e-12))
     finals = [float(r.series.fields[k][-1, 0]) for k in ("d0", "d1", "d2")]
     ok = all(x < 0.01 for x in rel)
-    return Claim("adaptive_settles",
-                 "the adaptive estimates d̂ converge to constants (fig 16; growth < 1 % over the "
-                 "last second)", "reproduced" if ok else "not reproduced",
-                 f"final d̂ = {_fmt(finals)}, relative growth over the last 1 s = {_fmt(rel)}",
-                 "" if ok else "the estimates still grow: |s| never reaches exactly zero when "
-                 "sampled, so eqs 61-63 keep integrating")
+    return Claim(
+        "adaptive_settles",
+        "the adaptive estimates d̂ converge to constants (fig 16; growth < 1 % over the "
+        "last second)",
+        "reproduced" if ok else "not reproduced",
+        f"final d̂ = {_fmt(finals)}, relative growth over the last 1 s = {_fmt(rel)}",
+        ""
+        if ok
+        else "the estimates still grow: |s| never reaches exactly zero when "
+        "sampled, so eqs 61-63 keep integrating",
+    )
 
 
 def evaluate(reports: Mapping[str, BagReport], tf_window: Mapping[str, BagReport]) -> list[Claim]:

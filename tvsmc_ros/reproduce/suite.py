@@ -33,8 +33,16 @@ class Experiment:
 
     def run_args(self, duration: float) -> list[str]:
         """Arguments of ``tvsmc run`` for this experiment (without --out)."""
-        args = ["--controller", self.controller, "--duration", f"{duration:g}",
-                "--gravity-form", self.gravity_form, "--quiet", "--no-plots"]
+        args = [
+            "--controller",
+            self.controller,
+            "--duration",
+            f"{duration:g}",
+            "--gravity-form",
+            self.gravity_form,
+            "--quiet",
+            "--no-plots",
+        ]
         if self.controller in ("rtvsmc", "atvsmc"):
             args += ["--tf", f"{self.tf:g}"]
         for key, value in self.sets.items():
@@ -53,8 +61,9 @@ def suite(short: bool = False) -> list[Experiment]:
     if short:
         return exps + [
             Experiment("rtvsmc_tf2", "rtvsmc", "tf", "figs 7-8", tf=2.0),
-            Experiment("rtvsmc_physical", "rtvsmc", "gravity", "gravity form",
-                       gravity_form="physical"),
+            Experiment(
+                "rtvsmc_physical", "rtvsmc", "gravity", "gravity form", gravity_form="physical"
+            ),
         ]
     exps += [
         Experiment("rtvsmc_tf2", "rtvsmc", "tf", "figs 7-8", tf=2.0),
@@ -63,9 +72,7 @@ def suite(short: bool = False) -> list[Experiment]:
         Experiment("rtvsmc_n3", "rtvsmc", "n", "figs 9-10", sets={"controller.n": 3.0}),
         Experiment("rtvsmc_n4", "rtvsmc", "n", "figs 9-10", sets={"controller.n": 4.0}),
         Experiment("ctpd", "ctpd", "baseline", "everyday baseline (not in the paper)"),
-        Experiment("rtvsmc_physical", "rtvsmc", "gravity", "gravity form",
-                   gravity_form="physical"),
-        Experiment("atvsmc_physical", "atvsmc", "gravity", "gravity form",
-                   gravity_form="physical"),
+        Experiment("rtvsmc_physical", "rtvsmc", "gravity", "gravity form", gravity_form="physical"),
+        Experiment("atvsmc_physical", "atvsmc", "gravity", "gravity form", gravity_form="physical"),
     ]
     return exps

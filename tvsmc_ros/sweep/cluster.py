@@ -55,8 +55,13 @@ def dask_client(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ConfigError("workers", workers, "must be an integer >= 1")
     cluster = LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, host=LOCAL_HOST,
-        protocol="tcp://", dashboard_address=None, worker_dashboard_address=None,
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host=LOCAL_HOST,
+        protocol="tcp://",
+        dashboard_address=None,
+        worker_dashboard_address=None,
         silence_logs=logging.ERROR,
         # dashboard off (dashboard_address=None); the scheduler's remaining HTTP routes
         # (health) then default to port 8787: bind them to a free port on 127.0.0.1 instead

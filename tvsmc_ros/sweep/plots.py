@@ -1,9 +1,12 @@
 """PNG figures of a sweep (matplotlib Agg, no pyplot), one curve per controller.
 
-- ``iae_ecdf.png``: empirical CDF of the IAE ∫|e1| dt per joint [rad s] (log axis): the
-  fraction of runs whose IAE is at most x. Diverged runs count as IAE = inf, so a curve that
+- ``iae_ecdf.png``: empirical CDF of the IAE ∫|e1| dt per joint [rad s] (log axis), over the
+  whole run (top; dominated by the initial error, which every law removes by t0 + tf) and over
+  t >= t0 + tf only (bottom; the tracking once converged): the fraction of runs whose IAE is at
+  most x. Diverged runs count as IAE = inf, so a curve that
   ends below 1 tells how many diverged.
 - ``iae_hist.png``: histogram of the IAE summed over the joints [rad s] (log bins, finite runs).
+Axes go logarithmic when the values span 20x or more (linear otherwise).
 - ``error_after_tf_ecdf.png``: empirical CDF of max_j max_{t >= t0+tf} |e1_j| [rad] with the
   tolerance marked: the curve's height at the tolerance is the fraction of runs that met tf.
 Each file is written to a temporary name and renamed (never left half written).
@@ -20,6 +23,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 from numpy.typing import NDArray
 
 from tvsmc_ros.core.batch import BatchResult
@@ -60,8 +64,26 @@ def _label(mode: str, r: BatchResult) -> str:
 def _step(ax: Axes, values: NDArray[np.float64], colour: str, label: str) -> None:
     x, f = ecdf(values)
     if x.size:
-        ax.step(np.concatenate(([x[0]], x)), np.concatenate(([0.0], f)), where="post",
-                color=colour, label=label)
+        ax.step(
+            np.concatenate(([x[0]], x)),
+            np.concatenate(([0.0], f)),
+            where="post",
+            color=colour,
+            label=label,
+        )
+
+
+def _log_x(ax: Axes) -> None:
+    """Log x axis (labels on the decades) once the data span 20x or more, else linear.
+
+    Call after plotting: it reads the data limits. Within less than a decade and a half a log
+    axis has no decade label and its minor labels overlap.
+    """
+    lo, hi = ax.dataLim.intervalx
+    if lo > 0.0 and hi / lo < 20.0:
+        return
+    ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _positive_floor(values: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -74,18 +96,27 @@ def _positive_floor(values: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def iae_ecdf_figure(results: Mapping[str, BatchResult], title: str) -> Figure:
-    """ECDF of the IAE of joint 1 and joint 2 per controller."""
-    fig = Figure(figsize=(11, 4.5))
-    axes = fig.subplots(1, 2, sharey=True)
-    for j, ax in enumerate(axes):
-        for i, (mode, r) in enumerate(results.items()):
-            _step(ax, _positive_floor(r.iae[:, j]), _COLOURS[i % len(_COLOURS)], _label(mode, r))
-        ax.set_xscale("log")
-        ax.set_xlabel(f"IAE joint {j + 1}  ∫|e1| dt [rad s]")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.set_ylim(0.0, 1.02)
-    axes[0].set_ylabel("fraction of runs with IAE <= x [-]")
-    axes[0].legend(loc="lower right", fontsize=8)
+    """ECDF of the IAE per joint and controller: whole run (top) and after t0 + tf (bottom)."""
+    fig = Figure(figsize=(11, 8))
+    axes = fig.subplots(2, 2, sharey=True)
+    tf = next(iter(results.values())).tf
+    rows = (("iae", "whole run"), ("iae_after_tf", f"t >= t0 + {tf:g} s"))
+    for row, (name, window) in enumerate(rows):
+        for j in range(2):
+            ax = axes[row, j]
+            for i, (mode, r) in enumerate(results.items()):
+                _step(
+                    ax,
+                    _positive_floor(getattr(r, name)[:, j]),
+                    _COLOURS[i % len(_COLOURS)],
+                    _label(mode, r),
+                )
+            _log_x(ax)
+            ax.set_xlabel(f"IAE joint {j + 1}, {window}:  ∫|e1| dt [rad s]")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.set_ylim(0.0, 1.02)
+        axes[row, 0].set_ylabel("fraction of runs with IAE <= x [-]")
+    axes[0, 0].legend(loc="lower right", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     return fig
@@ -102,9 +133,15 @@ def iae_hist_figure(results: Mapping[str, BatchResult], title: str) -> Figure:
         hi = hi * 1.0001 if hi > lo else lo * 10.0
         bins = np.geomspace(lo, hi, 41)
         for i, (mode, v) in enumerate(totals.items()):
-            ax.hist(v[np.isfinite(v)], bins=bins, histtype="step", linewidth=1.5,
-                    color=_COLOURS[i % len(_COLOURS)], label=_label(mode, results[mode]))
-        ax.set_xscale("log")
+            ax.hist(
+                v[np.isfinite(v)],
+                bins=bins,
+                histtype="step",
+                linewidth=1.5,
+                color=_COLOURS[i % len(_COLOURS)],
+                label=_label(mode, results[mode]),
+            )
+        _log_x(ax)
     ax.set_xlabel("IAE summed over joints  Σ_j ∫|e1_j| dt [rad s]")
     ax.set_ylabel("number of runs [-]")
     ax.grid(True, which="both", alpha=0.3)
@@ -121,11 +158,16 @@ def error_after_tf_figure(results: Mapping[str, BatchResult], title: str) -> Fig
     first = next(iter(results.values()))
     for i, (mode, r) in enumerate(results.items()):
         frac = float(r.met_tf.mean())
-        _step(ax, _positive_floor(r.max_e1_after_tf.max(axis=1)), _COLOURS[i % len(_COLOURS)],
-              f"{_label(mode, r)}: {100 * frac:.1f} % met tf")
-    ax.axvline(first.tol, color="k", linestyle="--", linewidth=1.0,
-               label=f"tol = {first.tol:g} rad")
-    ax.set_xscale("log")
+        _step(
+            ax,
+            _positive_floor(r.max_e1_after_tf.max(axis=1)),
+            _COLOURS[i % len(_COLOURS)],
+            f"{_label(mode, r)}: {100 * frac:.1f} % met tf",
+        )
+    ax.axvline(
+        first.tol, color="k", linestyle="--", linewidth=1.0, label=f"tol = {first.tol:g} rad"
+    )
+    _log_x(ax)
     ax.set_xlabel(f"max over joints and t >= t0 + {first.tf:g} s of |e1| [rad]")
     ax.set_ylabel("fraction of runs with error <= x [-]")
     ax.set_ylim(0.0, 1.02)

@@ -65,8 +65,9 @@ def run_block(task: BlockTask) -> BatchResult:
     return simulate_batch(task.batch, task.mode, task.config, tf=task.tf, tol=task.tol)
 
 
-def controller_config(mode: str, tf: float,
-                      overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+def controller_config(
+    mode: str, tf: float, overrides: Mapping[str, Mapping[str, Any]] | None = None
+) -> dict[str, Any]:
     """Options of ``mode`` for a sweep: the defaults, ``tf`` for the TVSMC laws, overrides."""
     if mode not in BATCH_MODES:
         raise ConfigError("controllers", mode, f"must be among {', '.join(BATCH_MODES)}")
@@ -90,9 +91,17 @@ def make_tasks(
         raise ConfigError("controllers", list(controllers), "must name at least one controller")
     slices = split_blocks(batch.n_runs, blocks)
     return [
-        BlockTask(mode=m, config=controller_config(m, tf, overrides), batch=batch.subset(sl),
-                  start=int(sl.start), stop=int(sl.stop), tf=tf, tol=tol)
-        for m in controllers for sl in slices
+        BlockTask(
+            mode=m,
+            config=controller_config(m, tf, overrides),
+            batch=batch.subset(sl),
+            start=int(sl.start),
+            stop=int(sl.stop),
+            tf=tf,
+            tol=tol,
+        )
+        for m in controllers
+        for sl in slices
     ]
 
 
@@ -117,7 +126,6 @@ def run_tasks(tasks: Sequence[BlockTask], client: Any = None) -> dict[str, Batch
         parts.sort(key=lambda p: p[0])
         out[mode] = concat_results([r for _, r in parts])
     return out
-
 
 
 def run_sweep(

@@ -102,8 +102,11 @@ class SweepSpec:
     def scenario(self) -> Scenario:
         """The common part (timing, limit, gravity form) as a :class:`Scenario`."""
         return Scenario(
-            name="sweep", gravity_form=self.gravity_form, duration=self.duration,
-            control_period=self.control_period, plant_step=self.plant_step,
+            name="sweep",
+            gravity_form=self.gravity_form,
+            duration=self.duration,
+            control_period=self.control_period,
+            plant_step=self.plant_step,
             effort_limit=self.effort_limit,
         )
 
@@ -138,7 +141,13 @@ def sample_runs(spec: SweepSpec) -> BatchScenario:
     q0 = np.array(PAPER_Q0) + spec.q0_spread * (2.0 * u[:, 5:7] - 1.0)
     dq0 = np.array(PAPER_DQ0) + spec.dq0_spread * (2.0 * u[:, 7:9] - 1.0)
     return BatchScenario(
-        params=params, dist_scale=scale, q0=q0, dq0=dq0, gravity_form=spec.gravity_form,
-        duration=spec.duration, control_period=spec.control_period,
-        plant_step=spec.plant_step, effort_limit=spec.effort_limit,
+        params=params,
+        dist_scale=scale,
+        q0=q0,
+        dq0=dq0,
+        gravity_form=spec.gravity_form,
+        duration=spec.duration,
+        control_period=spec.control_period,
+        plant_step=spec.plant_step,
+        effort_limit=spec.effort_limit,
     )

@@ -2,7 +2,8 @@
 
 Per controller: how many runs met tf (|e1| < tol on both joints at every sample t >= t0 + tf and
 no divergence), that fraction with a 95 % Wilson score interval, the number of diverged runs, and
-quantiles of the IAE per joint and summed over joints [rad s], of the largest |e1| after tf [rad],
+quantiles of the IAE per joint and summed over joints [rad s] (whole run; and summed, over
+[t0 + tf, end] only), of the largest |e1| after tf [rad],
 of the settling time into the tolerance band [s] and of the peak |τ_cmd| [N m]. Diverged runs
 enter the quantiles as +inf (so a quantile above the finite runs is reported as null); the JSON
 has no inf or NaN, only null.
@@ -76,6 +77,7 @@ def controller_summary(result: BatchResult) -> dict[str, Any]:
         "iae_total": quantiles(iae_total),
         "iae_joint1": quantiles(result.iae[:, 0]),
         "iae_joint2": quantiles(result.iae[:, 1]),
+        "iae_after_tf_total": quantiles(result.iae_after_tf.sum(axis=1)),
         "max_e1_after_tf": quantiles(result.max_e1_after_tf.max(axis=1)),
         "settle_time": quantiles(result.settle_time),
         "n_never_settled": int(np.isnan(result.settle_time).sum()),
@@ -83,15 +85,24 @@ def controller_summary(result: BatchResult) -> dict[str, Any]:
     }
 
 
-def summarise(results: Mapping[str, BatchResult], spec: Mapping[str, Any],
-              extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def summarise(
+    results: Mapping[str, BatchResult],
+    spec: Mapping[str, Any],
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """The whole summary: units, the spec, per-controller summaries (and ``extra`` info)."""
     first = next(iter(results.values()))
     out: dict[str, Any] = {
-        "units": {"iae": "rad s", "max_e1_after_tf": "rad", "settle_time": "s",
-                  "peak_tau": "N m", "tf": "s", "tol": "rad"},
+        "units": {
+            "iae": "rad s",
+            "max_e1_after_tf": "rad",
+            "settle_time": "s",
+            "peak_tau": "N m",
+            "tf": "s",
+            "tol": "rad",
+        },
         "criterion": "met_tf: no divergence and |e1_j| < tol for j = 1, 2 at every control "
-                     "sample t >= t0 + tf",
+        "sample t >= t0 + tf",
         "tf": first.tf,
         "tol": first.tol,
         "spec": dict(spec),

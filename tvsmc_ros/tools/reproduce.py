@@ -22,15 +22,24 @@ from tvsmc_ros.reproduce.suite import Experiment, suite
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tvsmc reproduce",
-                                description="Reproduce section 3 of the paper through ROS.")
+    p = argparse.ArgumentParser(
+        prog="tvsmc reproduce", description="Reproduce section 3 of the paper through ROS."
+    )
     p.add_argument("--out", type=Path, default=Path("reproduce"), help="report folder")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds per run (default 10, 3 with --short)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated seconds per run (default 10, 3 with --short)",
+    )
     p.add_argument("--short", action="store_true", help="the shortened CI configuration")
     p.add_argument("--only", nargs="+", default=None, help="run only these experiments")
-    p.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2),
-                   help="runs in parallel (each is 4 processes)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=max(1, (os.cpu_count() or 2) // 2),
+        help="runs in parallel (each is 4 processes)",
+    )
     p.add_argument("--no-plots", action="store_true")
     return p
 
@@ -46,14 +55,21 @@ def _launch(e: Experiment, out: Path, duration: float) -> subprocess.Popen[bytes
     run_dir = out / "runs" / e.name
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     log = open(out / "runs" / f"{e.name}.log", "wb")  # noqa: SIM115 - child owns it
-    cmd = [sys.executable, "-m", "tvsmc_ros.tools.cli", "run", *e.run_args(duration),
-           "--out", str(run_dir)]
-    return subprocess.Popen(cmd, env=_child_env(), stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "tvsmc_ros.tools.cli",
+        "run",
+        *e.run_args(duration),
+        "--out",
+        str(run_dir),
+    ]
+    return subprocess.Popen(
+        cmd, env=_child_env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
 
 
-def _run_all(exps: Sequence[Experiment], out: Path, duration: float, jobs: int
-             ) -> dict[str, str]:
+def _run_all(exps: Sequence[Experiment], out: Path, duration: float, jobs: int) -> dict[str, str]:
     """Run every experiment; returns name -> failure message for those that failed."""
     from rich.progress import Progress
 
@@ -109,8 +125,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         known = {e.name for e in suite(short=False)} | {e.name for e in exps}
         unknown = sorted(set(args.only) - known)
         if unknown:
-            print(f"tvsmc reproduce: unknown experiments {unknown}; known: {sorted(known)}",
-                  file=sys.stderr)
+            print(
+                f"tvsmc reproduce: unknown experiments {unknown}; known: {sorted(known)}",
+                file=sys.stderr,
+            )
             return 2
         full = {e.name: e for e in suite(short=False)} | {e.name: e for e in exps}
         exps = [full[n] for n in args.only]
@@ -120,8 +138,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out: Path = args.out
     if (out / "runs").exists() and any((out / "runs").iterdir()):
-        print(f"tvsmc reproduce: {out}/runs exists and is not empty; choose another --out",
-              file=sys.stderr)
+        print(
+            f"tvsmc reproduce: {out}/runs exists and is not empty; choose another --out",
+            file=sys.stderr,
+        )
         return 2
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
@@ -129,8 +149,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _report(args, exps, out, duration, failures, time.monotonic() - t_start)
 
 
-def _report(args: argparse.Namespace, exps: Sequence[Experiment], out: Path, duration: float,
-            failures: dict[str, str], wall: float) -> int:
+def _report(
+    args: argparse.Namespace,
+    exps: Sequence[Experiment],
+    out: Path,
+    duration: float,
+    failures: dict[str, str],
+    wall: float,
+) -> int:
     from tvsmc_ros import __version__
     from tvsmc_ros.analysis.report import analyze_bag
     from tvsmc_ros.reproduce.claims import evaluate
@@ -169,22 +195,30 @@ def _report(args: argparse.Namespace, exps: Sequence[Experiment], out: Path, dur
         "generated": time.strftime("%Y-%m-%d %H:%M:%S"),
         "package": f"tvsmc_ros {__version__}",
         "runs": f"{len(reports)} of {len(exps)} succeeded, {duration:g} s simulated each, "
-                f"{wall:.0f} s wall, {args.jobs} in parallel",
+        f"{wall:.0f} s wall, {args.jobs} in parallel",
     }
     text = render(out, exps, reports, tf_window, claims, failures, figures, header)
     (out / "REPORT.md").write_text(text, encoding="utf-8")
-    (out / "report.json").write_text(json.dumps({
-        "claims": [c.__dict__ for c in claims],
-        "failures": failures,
-        "runs": {n: r.to_dict() for n, r in reports.items()},
-        "table1_window": {n: r.to_dict() for n, r in tf_window.items()},
-    }, indent=2) + "\n", encoding="utf-8")
+    (out / "report.json").write_text(
+        json.dumps(
+            {
+                "claims": [c.__dict__ for c in claims],
+                "failures": failures,
+                "runs": {n: r.to_dict() for n, r in reports.items()},
+                "table1_window": {n: r.to_dict() for n, r in tf_window.items()},
+            },
+            indent=2,
+        )
+        + "\n",
+        encoding="utf-8",
+    )
     print(f"report: {out / 'REPORT.md'}")
     for c in claims:
         print(f"  {c.verdict:>20}  {c.key}")
     if failures:
-        print(f"tvsmc reproduce: {len(failures)} run(s) failed: {sorted(failures)}",
-              file=sys.stderr)
+        print(
+            f"tvsmc reproduce: {len(failures)} run(s) failed: {sorted(failures)}", file=sys.stderr
+        )
         return 1
     return 0
 

@@ -61,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<time>)")
     p.add_argument("--params", type=Path, default=None, help="base parameters file")
     p.add_argument(
-        "--set", dest="sets", action="append", default=[], metavar="NODE.PARAM=VALUE",
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="NODE.PARAM=VALUE",
         help="override one parameter (YAML value), e.g. controller.K=[150.0]; repeatable",
     )
     p.add_argument("--timeout", type=float, default=None, help="wall-clock limit [s]")
@@ -78,8 +82,11 @@ def _parse_sets(items: Sequence[str]) -> dict[str, dict[str, Any]]:
         key, sep, raw = item.partition("=")
         node, dot, param = key.partition(".")
         if not sep or not dot or node not in START_ORDER or not param:
-            raise ConfigError("--set", item, "must look like NODE.PARAM=VALUE with NODE one of "
-                              + ", ".join(START_ORDER))
+            raise ConfigError(
+                "--set",
+                item,
+                "must look like NODE.PARAM=VALUE with NODE one of " + ", ".join(START_ORDER),
+            )
         try:
             value = yaml.safe_load(raw)
         except yaml.YAMLError as exc:
@@ -108,12 +115,19 @@ def _overrides(args: argparse.Namespace, bag_dir: Path) -> dict[str, dict[str, A
     sim = not args.realtime
     common = {"time_mode": mode, "use_sim_time": sim}
     ov: dict[str, dict[str, Any]] = {
-        "plant": {**common, "duration": float(args.duration), "exit_on_done": True,
-                  "wait_for_start": True},
+        "plant": {
+            **common,
+            "duration": float(args.duration),
+            "exit_on_done": True,
+            "wait_for_start": True,
+        },
         "trajectory": dict(common),
         "controller": {**common, "mode": args.controller},
-        "recorder": {"use_sim_time": sim, "output": str(bag_dir),
-                     "topics": list(EXPERIMENT_TOPICS)},
+        "recorder": {
+            "use_sim_time": sim,
+            "output": str(bag_dir),
+            "topics": list(EXPERIMENT_TOPICS),
+        },
     }
     if args.tf is not None:
         ov["controller"]["tf"] = float(args.tf)
@@ -138,18 +152,22 @@ class _Monitor:
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=["--ros-args", "--disable-rosout-logs"])
-        self.node = rclpy.create_node("tvsmc_run_monitor", context=self.context,
-                                      enable_rosout=False, start_parameter_services=False)
+        self.node = rclpy.create_node(
+            "tvsmc_run_monitor",
+            context=self.context,
+            enable_rosout=False,
+            start_parameter_services=False,
+        )
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_time = 0.0
         self._first_stamp: float | None = None
         if realtime:
-            self.node.create_subscription(JointState, "/joint_states", self._on_state,
-                                          qos_profile_sensor_data)
+            self.node.create_subscription(
+                JointState, "/joint_states", self._on_state, qos_profile_sensor_data
+            )
         else:
-            self.node.create_subscription(Clock, "/clock", self._on_clock,
-                                          qos_profile_sensor_data)
+            self.node.create_subscription(Clock, "/clock", self._on_clock, qos_profile_sensor_data)
         self._start = self.node.create_client(Trigger, "/plant/start")
         self._trigger = Trigger
 
@@ -195,8 +213,13 @@ def _tail(graph: Any, name: str, lines: int = 15) -> str:
     return "\n".join("    " + ln for ln in text[-lines:])
 
 
-def _run_graph(args: argparse.Namespace, out: Path, params_file: Path, env: dict[str, str],
-               interrupted: list[bool]) -> None:
+def _run_graph(
+    args: argparse.Namespace,
+    out: Path,
+    params_file: Path,
+    env: dict[str, str],
+    interrupted: list[bool],
+) -> None:
     """Start, release, watch and stop the node processes; raises RunError on failure."""
     from tvsmc_ros.graph import Graph
 
@@ -204,9 +227,13 @@ def _run_graph(args: argparse.Namespace, out: Path, params_file: Path, env: dict
     if not args.quiet:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                            TextColumn("{task.completed:.2f}/{task.total:.2f} s"),
-                            TimeElapsedColumn(), transient=False)
+        progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed:.2f}/{task.total:.2f} s"),
+            TimeElapsedColumn(),
+            transient=False,
+        )
     graph = Graph(params_file, env=env, nodes=START_ORDER, log_dir=out / "logs", isolate=True)
     monitor = _Monitor(args.realtime)
     timeout = args.timeout or (60.0 + args.duration * (3.0 if args.realtime else 10.0))
@@ -219,8 +246,10 @@ def _run_graph(args: argparse.Namespace, out: Path, params_file: Path, env: dict
             if interrupted[0]:
                 return
             if time.monotonic() > deadline:
-                raise RunError("the recorder did not subscribe to every topic within 60 s:\n"
-                               + _tail(graph, "recorder"))
+                raise RunError(
+                    "the recorder did not subscribe to every topic within 60 s:\n"
+                    + _tail(graph, "recorder")
+                )
             monitor.spin(0.1)
         monitor.spin(0.3)  # let the endpoints match both ways before the first sample
         monitor.start_plant(timeout=30.0)
@@ -304,9 +333,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     env = dict(os.environ)
     domain = localhost_env(env)
-    print(f"tvsmc run: {args.controller}, {args.duration:g} s "
-          f"{'realtime' if args.realtime else 'lockstep'}, ROS_DOMAIN_ID={domain}, "
-          f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, output {out}")
+    print(
+        f"tvsmc run: {args.controller}, {args.duration:g} s "
+        f"{'realtime' if args.realtime else 'lockstep'}, ROS_DOMAIN_ID={domain}, "
+        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, output {out}"
+    )
     interrupted = [False]
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

@@ -47,17 +47,34 @@ MODES = ("rtvsmc", "atvsmc")
 
 #: CLI option -> TVSMCConfig field (controller options).
 CONTROLLER_OPTIONS = {
-    "tf": "tf", "n": "n", "p": "p", "delta": "delta", "K": "K", "eta": "eta",
-    "d_bounds": "d_bounds", "lambda_gains": "lambda_gains", "d_hat_init": "d_hat_init",
-    "d_hat_max": "d_hat_max", "adapt_dt_max": "adapt_dt_max", "switching": "switching",
-    "epsilon": "epsilon", "rho": "rho", "saturation": "saturation", "tau_max": "tau_max",
+    "tf": "tf",
+    "n": "n",
+    "p": "p",
+    "delta": "delta",
+    "K": "K",
+    "eta": "eta",
+    "d_bounds": "d_bounds",
+    "lambda_gains": "lambda_gains",
+    "d_hat_init": "d_hat_init",
+    "d_hat_max": "d_hat_max",
+    "adapt_dt_max": "adapt_dt_max",
+    "switching": "switching",
+    "epsilon": "epsilon",
+    "rho": "rho",
+    "saturation": "saturation",
+    "tau_max": "tau_max",
     "inverse_norm": "inverse_norm",
 }
 #: CLI option -> Scenario field.
 SCENARIO_OPTIONS = {
-    "gravity_form": "gravity_form", "plant_factor": "plant_factor",
-    "disturbance_scale": "disturbance_scale", "duration": "duration",
-    "control_period": "control_period", "plant_step": "plant_step", "q0": "q0", "dq0": "dq0",
+    "gravity_form": "gravity_form",
+    "plant_factor": "plant_factor",
+    "disturbance_scale": "disturbance_scale",
+    "duration": "duration",
+    "control_period": "control_period",
+    "plant_step": "plant_step",
+    "q0": "q0",
+    "dq0": "dq0",
     "effort_limit": "effort_limit",
 }
 
@@ -85,53 +102,99 @@ def build_parser() -> argparse.ArgumentParser:
         description="Offline closed-loop simulation of the TVSMC controllers (no ROS). "
         "Unset options keep the paper's values (or the ideal scenario's).",
     )
-    p.add_argument("scenario", nargs="?", choices=SCENARIOS,
-                   help="named scenario (default: paper); also --scenario NAME")
-    p.add_argument("--scenario", dest="scenario_flag", choices=SCENARIOS, metavar="NAME",
-                   help=f"named scenario: {', '.join(SCENARIOS)}")
-    p.add_argument("--controller", default="rtvsmc", choices=MODES,
-                   help="control law (default: rtvsmc); the options below are TVSMCConfig's")
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        choices=SCENARIOS,
+        help="named scenario (default: paper); also --scenario NAME",
+    )
+    p.add_argument(
+        "--scenario",
+        dest="scenario_flag",
+        choices=SCENARIOS,
+        metavar="NAME",
+        help=f"named scenario: {', '.join(SCENARIOS)}",
+    )
+    p.add_argument(
+        "--controller",
+        default="rtvsmc",
+        choices=MODES,
+        help="control law (default: rtvsmc); the options below are TVSMCConfig's",
+    )
     g = p.add_argument_group("controller options (TVSMCConfig)")
     g.add_argument("--tf", type=_number, help=f"prescribed convergence time [s] ({d.tf:g})")
     g.add_argument("--n", type=_number, help=f"surface exponent n > 1 ({d.n:g})")
     g.add_argument("--p", type=_number, help=f"forcing exponent p > n - 1, >= 1 ({d.p:g})")
-    g.add_argument("--delta", type=_number,
-                   help=f"regularisation δ of T = max(tf - t, δ) [s] ({d.delta:g})")
-    g.add_argument("--K", type=_number, nargs="+", metavar="K",
-                   help="diagonal gain, one value or one per joint [1/s] (120)")
+    g.add_argument(
+        "--delta", type=_number, help=f"regularisation δ of T = max(tf - t, δ) [s] ({d.delta:g})"
+    )
+    g.add_argument(
+        "--K",
+        type=_number,
+        nargs="+",
+        metavar="K",
+        help="diagonal gain, one value or one per joint [1/s] (120)",
+    )
     g.add_argument("--eta", type=_number, help=f"switching margin η [rad/s^2] ({d.eta:g})")
-    g.add_argument("--d-bounds", type=_number, nargs="+", metavar="D",
-                   help="RTVSMC bounds d0 d1 d2 (9.5 2.2 2.8)")
-    g.add_argument("--lambda-gains", type=_number, nargs="+", metavar="L",
-                   help="ATVSMC adaptation gains λ0 λ1 λ2 (0.01 0.01 0.01)")
-    g.add_argument("--d-hat-init", type=_number, nargs="+", metavar="D",
-                   help="ATVSMC initial estimates (0 0 0)")
+    g.add_argument(
+        "--d-bounds",
+        type=_number,
+        nargs="+",
+        metavar="D",
+        help="RTVSMC bounds d0 d1 d2 (9.5 2.2 2.8)",
+    )
+    g.add_argument(
+        "--lambda-gains",
+        type=_number,
+        nargs="+",
+        metavar="L",
+        help="ATVSMC adaptation gains λ0 λ1 λ2 (0.01 0.01 0.01)",
+    )
+    g.add_argument(
+        "--d-hat-init",
+        type=_number,
+        nargs="+",
+        metavar="D",
+        help="ATVSMC initial estimates (0 0 0)",
+    )
     g.add_argument("--d-hat-max", type=_number, help="cap on each estimate (inf: none)")
-    g.add_argument("--adapt-dt-max", type=_number,
-                   help=f"longest interval one adaptation step integrates [s] ({d.adapt_dt_max:g})")
+    g.add_argument(
+        "--adapt-dt-max",
+        type=_number,
+        help=f"longest interval one adaptation step integrates [s] ({d.adapt_dt_max:g})",
+    )
     g.add_argument("--switching", help=f"{' or '.join(SWITCHING_FUNCTIONS)} ({d.switching})")
     g.add_argument("--epsilon", type=_number, help=f"fsat boundary ε [rad/s] ({d.epsilon:g})")
     g.add_argument("--rho", type=_number, help=f"fsat exponent ρ in (0, 1) ({d.rho:g})")
-    g.add_argument("--saturation",
-                   help=f"{', '.join(SATURATION_FORMS)} ({d.saturation}; ideal: none)")
+    g.add_argument(
+        "--saturation", help=f"{', '.join(SATURATION_FORMS)} ({d.saturation}; ideal: none)"
+    )
     g.add_argument("--tau-max", type=_number, help=f"torque limit τmax [N m] ({d.tau_max:g})")
     g.add_argument("--inverse-norm", help=f"{' or '.join(INVERSE_NORMS)} ({d.inverse_norm})")
     s = p.add_argument_group("scenario options")
     s.add_argument("--gravity-form", help=f"{' or '.join(GRAVITY_FORMS)} (printed)")
-    s.add_argument("--plant-factor", type=_number,
-                   help="true plant mass/inertia factor (paper 1.2, ideal 1)")
-    s.add_argument("--disturbance-scale", type=_number,
-                   help="eq 77 disturbance times this (paper 1, ideal 0)")
+    s.add_argument(
+        "--plant-factor", type=_number, help="true plant mass/inertia factor (paper 1.2, ideal 1)"
+    )
+    s.add_argument(
+        "--disturbance-scale", type=_number, help="eq 77 disturbance times this (paper 1, ideal 0)"
+    )
     s.add_argument("--duration", type=_number, help="simulated time [s] (10)")
     s.add_argument("--control-period", type=_number, help="control period h [s] (0.001)")
     s.add_argument("--plant-step", type=_number, help="RK4 step [s], divides h (0.0001)")
     s.add_argument("--q0", type=_number, nargs="+", metavar="Q", help="q(0) [rad] (1 1.5)")
     s.add_argument("--dq0", type=_number, nargs="+", metavar="DQ", help="q̇(0) [rad/s] (0 -2)")
-    s.add_argument("--effort-limit", type=_number,
-                   help="plant actuator clip [N m] (paper 50, ideal inf)")
+    s.add_argument(
+        "--effort-limit", type=_number, help="plant actuator clip [N m] (paper 50, ideal inf)"
+    )
     o = p.add_argument_group("output")
-    o.add_argument("--window", type=_number, nargs=2, metavar=("START", "END"),
-                   help="metrics window [s] (default: the whole run)")
+    o.add_argument(
+        "--window",
+        type=_number,
+        nargs=2,
+        metavar=("START", "END"),
+        help="metrics window [s] (default: the whole run)",
+    )
     o.add_argument("--json", action="store_true", help="print the results as JSON")
     o.add_argument("--csv", metavar="FILE", help="write the time series to FILE (CSV)")
     return p
@@ -173,8 +236,21 @@ def write_csv(path: str, res: SimResult) -> None:
     """One row per control sample: t, then every per-joint series and the scalars."""
     n = res.e1.shape[1]
     cols: list[tuple[str, np.ndarray]] = [("t", res.t)]
-    for name in ("q", "dq", "qd", "dqd", "ddqd", "e1", "e2", "s", "z", "tau_unsat", "tau_cmd",
-                 "tau_applied", "saturated"):
+    for name in (
+        "q",
+        "dq",
+        "qd",
+        "dqd",
+        "ddqd",
+        "e1",
+        "e2",
+        "s",
+        "z",
+        "tau_unsat",
+        "tau_cmd",
+        "tau_applied",
+        "saturated",
+    ):
         arr = getattr(res, name)
         for j in range(n):
             cols.append((f"{name}_{j + 1}", arr[:, j]))
@@ -193,8 +269,9 @@ def _fmt(x: float | None, spec: str = ".4g") -> str:
     return "—" if x is None or not math.isfinite(x) else format(x, spec)
 
 
-def print_table(scenario: Scenario, mode: str, ctrl: dict[str, Any], m: Metrics,
-                wall_s: float) -> None:
+def print_table(
+    scenario: Scenario, mode: str, ctrl: dict[str, Any], m: Metrics, wall_s: float
+) -> None:
     """Readable table of the metrics (rich)."""
     from rich.console import Console
     from rich.table import Table
@@ -202,9 +279,11 @@ def print_table(scenario: Scenario, mode: str, ctrl: dict[str, Any], m: Metrics,
     console = Console()
     w0, w1 = m.window
     opts = ", ".join(f"{k}={v}" for k, v in sorted(ctrl.items())) or "paper defaults"
-    title = (f"{mode.upper()} on the '{scenario.name}' scenario "
-             f"(gravity {scenario.gravity_form}, plant ×{scenario.plant_factor:g}, "
-             f"disturbance ×{scenario.disturbance_scale:g})")
+    title = (
+        f"{mode.upper()} on the '{scenario.name}' scenario "
+        f"(gravity {scenario.gravity_form}, plant ×{scenario.plant_factor:g}, "
+        f"disturbance ×{scenario.disturbance_scale:g})"
+    )
     table = Table(title=title, caption=f"controller options: {opts}")
     table.add_column("metric")
     table.add_column("unit")
@@ -227,9 +306,11 @@ def print_table(scenario: Scenario, mode: str, ctrl: dict[str, Any], m: Metrics,
     for label, unit, values in rows:
         table.add_row(label, unit, *(_fmt(v) for v in values))
     console.print(table)
-    console.print(f"tf = {m.tf:g} s, τmax = {m.tau_max:g} N m, {m.n_samples} samples, "
-                  f"simulated {scenario.duration:g} s in {wall_s:.3f} s wall. ISV is ∫τ²dt in SI "
-                  "units (eq 88 as defined; see NOTES.md).")
+    console.print(
+        f"tf = {m.tf:g} s, τmax = {m.tau_max:g} N m, {m.n_samples} samples, "
+        f"simulated {scenario.duration:g} s in {wall_s:.3f} s wall. ISV is ∫τ²dt in SI "
+        "units (eq 88 as defined; see NOTES.md)."
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -255,8 +336,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     wall = time.perf_counter() - t_start
     try:
         window = tuple(args.window) if args.window is not None else None
-        metrics = compute_metrics(res.t, res.e1, res.tau_cmd, tf=cfg.tf, tau_max=cfg.tau_max,
-                                  t0=0.0, window=window, saturated=res.saturated)
+        metrics = compute_metrics(
+            res.t,
+            res.e1,
+            res.tau_cmd,
+            tf=cfg.tf,
+            tau_max=cfg.tau_max,
+            t0=0.0,
+            window=window,
+            saturated=res.saturated,
+        )
     except MetricsError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
@@ -268,9 +357,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
     if args.json:
         doc = {
-            "scenario": {"name": scenario.name, **{f: getattr(scenario, f) for f in (
-                "gravity_form", "plant_factor", "disturbance_scale", "q0", "dq0", "duration",
-                "control_period", "plant_step", "effort_limit")}},
+            "scenario": {
+                "name": scenario.name,
+                **{
+                    f: getattr(scenario, f)
+                    for f in (
+                        "gravity_form",
+                        "plant_factor",
+                        "disturbance_scale",
+                        "q0",
+                        "dq0",
+                        "duration",
+                        "control_period",
+                        "plant_step",
+                        "effort_limit",
+                    )
+                },
+            },
             "controller": {"mode": args.controller, "config": cfg.to_mapping()},
             "metrics": metrics.to_dict(),
             "wall_time_s": wall,

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from tvsmc_ros.core.batch_laws import BATCH_MODES
-from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.core.config import ConfigError, positive
 from tvsmc_ros.sweep.sampling import SweepSpec, sample_runs
 
 PROG = "tvsmc sweep"
@@ -36,32 +36,78 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> _Parser:
     p = _Parser(prog=PROG, description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=100, help="number of sampled runs R")
-    p.add_argument("--controllers", nargs="+", default=["rtvsmc", "atvsmc"],
-                   help=f"modes, space or comma separated, among {', '.join(BATCH_MODES)}")
-    p.add_argument("--mass-uncertainty", type=float, default=20.0, metavar="PERCENT",
-                   help="m1, m2, J1, J2 each drawn within ±PERCENT %% of nominal")
-    p.add_argument("--disturbance-range", type=float, nargs=2, default=[0.0, 2.0],
-                   metavar=("LO", "HI"), help="range of the eq 77 disturbance scale")
-    p.add_argument("--q0-spread", type=float, default=0.1, metavar="RAD",
-                   help="q(0) = paper q(0) + U(-RAD, RAD) per joint [rad]")
-    p.add_argument("--dq0-spread", type=float, default=0.1, metavar="RAD_S",
-                   help="q̇(0) = paper q̇(0) + U(-RAD_S, RAD_S) per joint [rad/s]")
+    p.add_argument(
+        "--controllers",
+        nargs="+",
+        default=["rtvsmc", "atvsmc"],
+        help=f"modes, space or comma separated, among {', '.join(BATCH_MODES)}",
+    )
+    p.add_argument(
+        "--mass-uncertainty",
+        type=float,
+        default=20.0,
+        metavar="PERCENT",
+        help="m1, m2, J1, J2 each drawn within ±PERCENT %% of nominal",
+    )
+    p.add_argument(
+        "--disturbance-range",
+        type=float,
+        nargs=2,
+        default=[0.0, 2.0],
+        metavar=("LO", "HI"),
+        help="range of the eq 77 disturbance scale",
+    )
+    p.add_argument(
+        "--q0-spread",
+        type=float,
+        default=0.1,
+        metavar="RAD",
+        help="q(0) = paper q(0) + U(-RAD, RAD) per joint [rad]",
+    )
+    p.add_argument(
+        "--dq0-spread",
+        type=float,
+        default=0.1,
+        metavar="RAD_S",
+        help="q̇(0) = paper q̇(0) + U(-RAD_S, RAD_S) per joint [rad/s]",
+    )
     p.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s]")
-    p.add_argument("--tf", type=float, default=1.0,
-                   help="prescribed time of the TVSMC laws and evaluation horizon [s]")
+    p.add_argument(
+        "--tf",
+        type=float,
+        default=1.0,
+        help="prescribed time of the TVSMC laws and evaluation horizon [s]",
+    )
     p.add_argument("--tol", type=float, default=1e-2, help="tolerance on |e1| after tf [rad]")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
-    p.add_argument("--gravity-form", choices=("printed", "physical"), default="printed",
-                   help="gravity term of eq 74 (printed: the paper's)")
-    p.add_argument("--blocks", type=int, default=None,
-                   help="blocks per controller, one task each (default: 2 per worker with "
-                        "Dask, 1 with --no-dask)")
-    p.add_argument("--scheduler", default=None, metavar="ADDR",
-                   help="existing Dask scheduler tcp://host:port (default: a local cluster)")
+    p.add_argument(
+        "--gravity-form",
+        choices=("printed", "physical"),
+        default="printed",
+        help="gravity term of eq 74 (printed: the paper's)",
+    )
+    p.add_argument(
+        "--blocks",
+        type=int,
+        default=None,
+        help="blocks per controller, one task each (default: 2 per worker with "
+        "Dask, 1 with --no-dask)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="existing Dask scheduler tcp://host:port (default: a local cluster)",
+    )
     p.add_argument("--workers", type=int, default=2, help="local cluster worker processes")
     p.add_argument("--no-dask", action="store_true", help="run in this process, no Dask")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="write summary.json and PNG figures into DIR")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write summary.json and PNG figures into DIR",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     return p
 
@@ -80,9 +126,11 @@ def _controllers(p: _Parser, values: Sequence[str]) -> list[str]:
 
 def _table(summary: dict[str, Any]) -> str:
     tf, tol = summary["tf"], summary["tol"]
-    lines = [f"runs met tf = {tf:g} s within tol = {tol:g} rad; IAE = Σ_j ∫|e1_j| dt [rad s]",
-             f"{'controller':<10} {'met tf':>14} {'95% CI':>15} {'diverged':>9} "
-             f"{'IAE q5':>10} {'IAE median':>11} {'IAE q95':>10}"]
+    lines = [
+        f"runs met tf = {tf:g} s within tol = {tol:g} rad; IAE = Σ_j ∫|e1_j| dt [rad s]",
+        f"{'controller':<10} {'met tf':>14} {'95% CI':>15} {'diverged':>9} "
+        f"{'IAE q5':>10} {'IAE median':>11} {'IAE q95':>10}",
+    ]
 
     def f(x: float | None) -> str:
         return "inf" if x is None else f"{x:.4g}"
@@ -115,15 +163,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"--scheduler must be an address tcp://host:port, got {args.scheduler!r}")
     try:
         spec = SweepSpec(
-            n_runs=args.runs, mass_uncertainty=args.mass_uncertainty,
-            disturbance_range=tuple(args.disturbance_range), q0_spread=args.q0_spread,
-            dq0_spread=args.dq0_spread, seed=args.seed, duration=args.duration,
+            n_runs=args.runs,
+            mass_uncertainty=args.mass_uncertainty,
+            disturbance_range=tuple(args.disturbance_range),
+            q0_spread=args.q0_spread,
+            dq0_spread=args.dq0_spread,
+            seed=args.seed,
+            duration=args.duration,
             gravity_form=args.gravity_form,
         )
-        if not args.tf > 0.0 or args.tf != args.tf:
-            raise ConfigError("tf", args.tf, "must be > 0")
-        if not args.tol > 0.0:
-            raise ConfigError("tol", args.tol, "must be > 0")
+        positive("tf", args.tf)
+        positive("tol", args.tol)
     except ConfigError as exc:
         p.error(" ".join(str(exc).split()))
     from tvsmc_ros.sweep.runner import run_sweep
@@ -136,8 +186,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             from tvsmc_ros.sweep.cluster import dask_client
 
             with dask_client(args.scheduler, args.workers) as client:
-                results = run_sweep(batch, modes, tf=args.tf, tol=args.tol, blocks=blocks,
-                                    client=client)
+                results = run_sweep(
+                    batch, modes, tf=args.tf, tol=args.tol, blocks=blocks, client=client
+                )
         else:
             results = run_sweep(batch, modes, tf=args.tf, tol=args.tol, blocks=blocks)
     except ConfigError as exc:
@@ -146,17 +197,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     wall = time.perf_counter() - t_start
-    execution = {"dask": use_dask, "scheduler": args.scheduler or ("local" if use_dask else None),
-                 "workers": args.workers if use_dask and args.scheduler is None else None,
-                 "blocks": blocks, "wall_s": wall}
+    execution = {
+        "dask": use_dask,
+        "scheduler": args.scheduler or ("local" if use_dask else None),
+        "workers": args.workers if use_dask and args.scheduler is None else None,
+        "blocks": blocks,
+        "wall_s": wall,
+    }
     summary = summarise(results, spec.to_mapping(), {"execution": execution})
     if args.out is not None:
         from tvsmc_ros.sweep.plots import write_plots
 
         args.out.mkdir(parents=True, exist_ok=True)
-        title = (f"{spec.n_runs} runs: ±{spec.mass_uncertainty:g} % m, J; disturbance × "
-                 f"[{spec.disturbance_range[0]:g}, {spec.disturbance_range[1]:g}]; "
-                 f"{spec.gravity_form} gravity")
+        title = (
+            f"{spec.n_runs} runs: ±{spec.mass_uncertainty:g} % m, J; disturbance × "
+            f"[{spec.disturbance_range[0]:g}, {spec.disturbance_range[1]:g}]; "
+            f"{spec.gravity_form} gravity"
+        )
         paths = write_plots(results, args.out, title)
         summary["figures"] = [x.name for x in paths]
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -164,8 +221,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(_table(summary))
-        print(f"wall time {wall:.1f} s ({'Dask' if use_dask else 'in-process'}, {blocks} "
-              f"block(s) per controller)")
+        print(
+            f"wall time {wall:.1f} s ({'Dask' if use_dask else 'in-process'}, {blocks} "
+            f"block(s) per controller)"
+        )
     return 0
 
 

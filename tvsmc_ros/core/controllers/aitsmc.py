@@ -188,8 +188,11 @@ class AITSMCConfig(MappingConfig):
         for name in ("k1", "k2", "k"):
             set_(self, name, vector(name, getattr(self, name), minimum=0.0, strict=True))
         set_(self, "gamma", vector("gamma", self.gamma, allowed_lengths=(1, N_PSI), minimum=0.0))
-        set_(self, "a_hat_init",
-             vector("a_hat_init", self.a_hat_init, allowed_lengths=(1, N_PSI), minimum=0.0))
+        set_(
+            self,
+            "a_hat_init",
+            vector("a_hat_init", self.a_hat_init, allowed_lengths=(1, N_PSI), minimum=0.0),
+        )
         amax = self.a_hat_max
         if isinstance(amax, bool) or not isinstance(amax, (int, float)) or math.isnan(amax):
             raise ConfigError("a_hat_max", amax, "must be a number > 0 (inf for none)")
@@ -350,9 +353,26 @@ class AITSMC(Controller):
         self._advance(t)
         M0, h0 = self.model.terms(q, dq)
         tau, s, f, psi, gain, chi = aitsmc_kernel(
-            M0, h0, q, dq, e1, e2, ddqd, self.integral, self._k1, self._k2, self._k,
-            self.a_hat, self._r2, self._r1, c.psi_error == "e1", self._uv, c.boundary_epsilon,
-            c.mu, c.a_hat_dead_zone, FEEDBACK_SIGNS[c.feedback_sign],
+            M0,
+            h0,
+            q,
+            dq,
+            e1,
+            e2,
+            ddqd,
+            self.integral,
+            self._k1,
+            self._k2,
+            self._k,
+            self.a_hat,
+            self._r2,
+            self._r1,
+            c.psi_error == "e1",
+            self._uv,
+            c.boundary_epsilon,
+            c.mu,
+            c.a_hat_dead_zone,
+            FEEDBACK_SIGNS[c.feedback_sign],
         )
         self._f = f
         self._rate = self._gamma * psi * chi

@@ -198,8 +198,10 @@ def anftsmc_kernel(
         a2 = abs(e2[i])
         s[i] = e1[i] + k1[i] * sig(e1[i], alpha) + k2[i] * sig(e2[i], beta)  # eq 78
         # eq 79, τ1: equivalent control; exponents 2-β > 0, α-1 > 0 (nonsingular)
-        eq = sig(e2[i], 2.0 - beta) * (1.0 + alpha * k1[i] * math.pow(a1, alpha - 1.0)) / (
-            beta * k2[i]
+        eq = (
+            sig(e2[i], 2.0 - beta)
+            * (1.0 + alpha * k1[i] * math.pow(a1, alpha - 1.0))
+            / (beta * k2[i])
         )
         # eq 79, τ2: reaching law
         v[i] = ddqd[i] - eq - k[i] * s[i] - (gain + eta) * switch(s[i], sw_code, eps, rho)
@@ -250,8 +252,23 @@ class ANFTSMC(Controller):
         self._adapt(t)
         M0, h0 = self.model.terms(q, dq)
         tau, s, gain, qn, dqn2, weight = anftsmc_kernel(
-            M0, h0, q, dq, e1, e2, ddqd, self._k1, self._k2, self._k, c.alpha, c.beta,
-            self.b_hat, c.eta, self._sw, c.epsilon, c.rho,
+            M0,
+            h0,
+            q,
+            dq,
+            e1,
+            e2,
+            ddqd,
+            self._k1,
+            self._k2,
+            self._k,
+            c.alpha,
+            c.beta,
+            self.b_hat,
+            c.eta,
+            self._sw,
+            c.epsilon,
+            c.rho,
         )
         self._rate = np.array(c.lambda_gains) * weight * np.array([1.0, qn, dqn2])
         cmd = apply_saturation(tau, self._sat, c.tau_max)
@@ -265,8 +282,13 @@ class ANFTSMC(Controller):
             z=np.zeros(self.n_joints),
             saturated=np.abs(tau) >= c.tau_max,
             t_manoeuvre=t_rel,
-            scalars={"tau_max": c.tau_max, "delta": gain, "b_hat0": float(b[0]),
-                     "b_hat1": float(b[1]), "b_hat2": float(b[2])},
+            scalars={
+                "tau_max": c.tau_max,
+                "delta": gain,
+                "b_hat0": float(b[0]),
+                "b_hat1": float(b[1]),
+                "b_hat2": float(b[2]),
+            },
         )
 
     def _adapt(self, t: float) -> None:

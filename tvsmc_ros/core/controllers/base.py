@@ -40,13 +40,10 @@ def all_finite1(a: FloatArray) -> bool:
 
 
 @njit
-def all_finite5(
-    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, e: FloatArray
-) -> bool:
+def all_finite5(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, e: FloatArray) -> bool:
     """True when every entry of the five 1-D arrays is finite (the step's single input check)."""
     return (
-        all_finite1(a) and all_finite1(b) and all_finite1(c) and all_finite1(d)
-        and all_finite1(e)
+        all_finite1(a) and all_finite1(b) and all_finite1(c) and all_finite1(d) and all_finite1(e)
     )
 
 
@@ -93,8 +90,15 @@ class ControllerOutput:
         overhead (about 4 µs of the controller's hot path); arguments in field order."""
         out = object.__new__(cls)
         out.__dict__.update(
-            tau_cmd=tau_cmd, tau_unsat=tau_unsat, e1=e1, e2=e2, s=s, z=z, saturated=saturated,
-            t_manoeuvre=t_manoeuvre, scalars=scalars,
+            tau_cmd=tau_cmd,
+            tau_unsat=tau_unsat,
+            e1=e1,
+            e2=e2,
+            s=s,
+            z=z,
+            saturated=saturated,
+            t_manoeuvre=t_manoeuvre,
+            scalars=scalars,
         )
         return out
 

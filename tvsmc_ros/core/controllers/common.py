@@ -33,8 +33,9 @@ UNIT_VECTOR_FORMS = ("literal", "boundary_layer")
 UNIT_VECTOR_CODES = {"literal": 0, "boundary_layer": 1}
 
 
-def param(description: str, unit: str = "", lo: float | None = None,
-          hi: float | None = None) -> dict[str, Any]:
+def param(
+    description: str, unit: str = "", lo: float | None = None, hi: float | None = None
+) -> dict[str, Any]:
     """Field metadata used to declare ROS parameters (same keys as TVSMCConfig's).
 
     Parameters

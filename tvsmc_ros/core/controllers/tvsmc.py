@@ -75,8 +75,9 @@ class TVSMCConfig:
     eta: float = field(default=0.5, metadata=_p("switching margin η", "rad/s^2", 0.0))
     d_bounds: tuple[float, ...] = field(
         default=(9.5, 2.2, 2.8),
-        metadata=_p("RTVSMC uncertainty bounds d0, d1, d2 (eq 47)", "N m, N m/rad, N m s^2/rad^2",
-                    0.0),
+        metadata=_p(
+            "RTVSMC uncertainty bounds d0, d1, d2 (eq 47)", "N m, N m/rad, N m s^2/rad^2", 0.0
+        ),
     )
     lambda_gains: tuple[float, ...] = field(
         default=(0.01, 0.01, 0.01),
@@ -228,8 +229,12 @@ def tvsmc_kernel(
         s[i] = e2[i] + n * e1[i] / T - z[i]
         s1 += abs(s[i])
         v[i] = (
-            ddqd[i] - n * e2[i] / T - chi * n * e1[i] / (T * T) + A[i] * dphi
-            - K[i] * s[i] - (gain + eta) * switch(s[i], sw_code, eps, rho)
+            ddqd[i]
+            - n * e2[i] / T
+            - chi * n * e1[i] / (T * T)
+            + A[i] * dphi
+            - K[i] * s[i]
+            - (gain + eta) * switch(s[i], sw_code, eps, rho)
         )
     tau = np.empty(nj)
     cmd = np.empty(nj)
@@ -254,9 +259,7 @@ def adapt_estimates(
 
 
 @njit
-def adaptation_rate(
-    lam: FloatArray, minv: float, s1: float, qn: float, dqn2: float
-) -> FloatArray:
+def adaptation_rate(lam: FloatArray, minv: float, s1: float, qn: float, dqn2: float) -> FloatArray:
     """d̂i' = λi ‖M0⁻¹‖ |s|₁ φi, φ = [1, ‖q‖, ‖q̇‖²] (eqs 61-63) [units of d̂i per s]."""
     g = minv * s1
     out = np.empty(3)
@@ -305,14 +308,47 @@ def tvsmc_two_link_law(
     h0[0] = b1
     h0[1] = b2
     return tvsmc_kernel(
-        M0, h0, q, dq, e1, e2, ddqd, A, K, bounds, t_rel, tf, n, p, delta, eta, sw_code, eps,
-        rho, sat_code, tau_max, norm_code,
+        M0,
+        h0,
+        q,
+        dq,
+        e1,
+        e2,
+        ddqd,
+        A,
+        K,
+        bounds,
+        t_rel,
+        tf,
+        n,
+        p,
+        delta,
+        eta,
+        sw_code,
+        eps,
+        rho,
+        sat_code,
+        tau_max,
+        norm_code,
     )
 
 
 #: Layout of the packed configuration vector of :func:`tvsmc_two_link_step`.
-CFG_LAYOUT = ("tf", "n", "p", "delta", "eta", "epsilon", "rho", "tau_max", "d_hat_max",
-              "switching", "saturation", "inverse_norm", "adaptive")
+CFG_LAYOUT = (
+    "tf",
+    "n",
+    "p",
+    "delta",
+    "eta",
+    "epsilon",
+    "rho",
+    "tau_max",
+    "d_hat_max",
+    "switching",
+    "saturation",
+    "inverse_norm",
+    "adaptive",
+)
 
 #: Status codes of :func:`tvsmc_two_link_step`.
 STEP_OK, STEP_BAD_INPUT, STEP_BAD_TORQUE = 0, 1, 2
@@ -368,8 +404,11 @@ def tvsmc_two_link_step(
     aux = np.empty(7)
     for i in range(2):
         if not (
-            math.isfinite(q[i]) and math.isfinite(dq[i]) and math.isfinite(qd[i])
-            and math.isfinite(dqd[i]) and math.isfinite(ddqd[i])
+            math.isfinite(q[i])
+            and math.isfinite(dq[i])
+            and math.isfinite(qd[i])
+            and math.isfinite(dqd[i])
+            and math.isfinite(ddqd[i])
         ):
             return STEP_BAD_INPUT, res, sat, aux
     e1 = np.empty(2)
@@ -383,8 +422,27 @@ def tvsmc_two_link_step(
     else:
         b = bounds
     tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_two_link_law(
-        prm, q, dq, e1, e2, ddqd, A, K, b, t_rel, cfg[0], cfg[1], cfg[2], cfg[3], cfg[4],
-        int(cfg[9]), cfg[5], cfg[6], int(cfg[10]), cfg[7], int(cfg[11]),
+        prm,
+        q,
+        dq,
+        e1,
+        e2,
+        ddqd,
+        A,
+        K,
+        b,
+        t_rel,
+        cfg[0],
+        cfg[1],
+        cfg[2],
+        cfg[3],
+        cfg[4],
+        int(cfg[9]),
+        cfg[5],
+        cfg[6],
+        int(cfg[10]),
+        cfg[7],
+        int(cfg[11]),
     )
     r = adaptation_rate(lam, minv, s1, qn, dqn2) if adaptive else rate
     aux[0] = gain
@@ -427,13 +485,24 @@ class _TVSMCBase(Controller):
         self._lam = np.array(cfg.lambda_gains)
         self._dbounds = np.array(cfg.d_bounds)
         self._prm = self.model.packed if type(self.model) is TwoLinkArm else None
-        self._bounds_scalars = {"d0": cfg.d_bounds[0], "d1": cfg.d_bounds[1],
-                                "d2": cfg.d_bounds[2]}
-        self._cfgvec = np.array([
-            cfg.tf, cfg.n, cfg.p, cfg.delta, cfg.eta, cfg.epsilon, cfg.rho, cfg.tau_max,
-            cfg.d_hat_max, float(self._sw), float(self._sat), float(self._norm),
-            1.0 if self.adaptive else 0.0,
-        ])
+        self._bounds_scalars = {"d0": cfg.d_bounds[0], "d1": cfg.d_bounds[1], "d2": cfg.d_bounds[2]}
+        self._cfgvec = np.array(
+            [
+                cfg.tf,
+                cfg.n,
+                cfg.p,
+                cfg.delta,
+                cfg.eta,
+                cfg.epsilon,
+                cfg.rho,
+                cfg.tau_max,
+                cfg.d_hat_max,
+                float(self._sw),
+                float(self._sat),
+                float(self._norm),
+                1.0 if self.adaptive else 0.0,
+            ]
+        )
 
     def step(
         self,
@@ -451,8 +520,11 @@ class _TVSMCBase(Controller):
         Both give bit-identical numbers (``test_tvsmc.py`` checks it).
         """
         if (
-            self._prm is None or self.t0 is None or self._rearm_pending
-            or type(t) is not float or not math.isfinite(t)
+            self._prm is None
+            or self.t0 is None
+            or self._rearm_pending
+            or type(t) is not float
+            or not math.isfinite(t)
         ):
             return super().step(t, q, dq, qd, dqd, ddqd)
         q, dq, qd, dqd, ddqd = _vec(q), _vec(dq), _vec(qd), _vec(dqd), _vec(ddqd)
@@ -465,8 +537,20 @@ class _TVSMCBase(Controller):
                 adapt_step = min(dt, self.config.adapt_dt_max)
         t_rel = t - self.t0
         status, res, sat, aux = tvsmc_two_link_step(
-            self._prm, q, dq, qd, dqd, ddqd, self.A, self._K, self._bounds(), self._rate,
-            self._lam, self._cfgvec, t_rel, adapt_step,
+            self._prm,
+            q,
+            dq,
+            qd,
+            dqd,
+            ddqd,
+            self.A,
+            self._K,
+            self._bounds(),
+            self._rate,
+            self._lam,
+            self._cfgvec,
+            t_rel,
+            adapt_step,
         )
         if status == STEP_BAD_INPUT:
             raise ValueError("non-finite controller input (NaN or inf)")
@@ -474,16 +558,27 @@ class _TVSMCBase(Controller):
         if self.adaptive:
             self.d_hat = aux[1:4]
             self._rate = aux[4:7]
-            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": float(aux[0]),
-                    "d0": float(aux[1]), "d1": float(aux[2]), "d2": float(aux[3])}
+            scal = {
+                "tf": c.tf,
+                "tau_max": c.tau_max,
+                "delta": float(aux[0]),
+                "d0": float(aux[1]),
+                "d1": float(aux[2]),
+                "d2": float(aux[3]),
+            }
         else:
-            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": float(aux[0]),
-                    **self._bounds_scalars}
+            scal = {
+                "tf": c.tf,
+                "tau_max": c.tau_max,
+                "delta": float(aux[0]),
+                **self._bounds_scalars,
+            }
         self._t_prev = t
         if status == STEP_BAD_TORQUE:
             raise FloatingPointError(f"{self.mode}: non-finite torque computed")
-        return ControllerOutput.fast(res[1], res[0], res[2], res[3], res[4], res[5], sat, t_rel,
-                                     scal)
+        return ControllerOutput.fast(
+            res[1], res[0], res[2], res[3], res[4], res[5], sat, t_rel, scal
+        )
 
     def reconfigure(self, config: TVSMCConfig, *, rearm: bool) -> None:
         """Take new gains from the next step on; ``rearm`` re-arms the manoeuvre (new t0, A)."""
@@ -517,19 +612,64 @@ class _TVSMCBase(Controller):
         b = self._bounds()
         if self._prm is not None:
             tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_two_link_law(
-                self._prm, q, dq, e1, e2, ddqd, self.A, self._K, b, t_rel, c.tf, c.n, c.p,
-                c.delta, c.eta, self._sw, c.epsilon, c.rho, self._sat, c.tau_max, self._norm,
+                self._prm,
+                q,
+                dq,
+                e1,
+                e2,
+                ddqd,
+                self.A,
+                self._K,
+                b,
+                t_rel,
+                c.tf,
+                c.n,
+                c.p,
+                c.delta,
+                c.eta,
+                self._sw,
+                c.epsilon,
+                c.rho,
+                self._sat,
+                c.tau_max,
+                self._norm,
             )
         else:
             M0, h0 = self.model.terms(q, dq)
             tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_kernel(
-                M0, h0, q, dq, e1, e2, ddqd, self.A, self._K, b, t_rel, c.tf, c.n, c.p,
-                c.delta, c.eta, self._sw, c.epsilon, c.rho, self._sat, c.tau_max, self._norm,
+                M0,
+                h0,
+                q,
+                dq,
+                e1,
+                e2,
+                ddqd,
+                self.A,
+                self._K,
+                b,
+                t_rel,
+                c.tf,
+                c.n,
+                c.p,
+                c.delta,
+                c.eta,
+                self._sw,
+                c.epsilon,
+                c.rho,
+                self._sat,
+                c.tau_max,
+                self._norm,
             )
         if self.adaptive:
             self._rate = adaptation_rate(self._lam, minv, s1, qn, dqn2)
-            scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": gain, "d0": float(b[0]),
-                    "d1": float(b[1]), "d2": float(b[2])}
+            scal = {
+                "tf": c.tf,
+                "tau_max": c.tau_max,
+                "delta": gain,
+                "d0": float(b[0]),
+                "d1": float(b[1]),
+                "d2": float(b[2]),
+            }
         else:
             scal = {"tf": c.tf, "tau_max": c.tau_max, "delta": gain, **self._bounds_scalars}
         return ControllerOutput(

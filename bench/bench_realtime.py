@@ -1,0 +1,155 @@
+"""Realtime mode at 1 kHz: achieved control rate and period error vs a bare rclpy timer.
+
+Both are measured the same way in this process, by the arrival times of their messages:
+  - the graph (plant, trajectory, controller in realtime): /effort_controller/commands (the
+    control rate) and /joint_states (the plant loop);
+  - baseline: a child process with a bare ``create_timer(0.001)`` publishing a
+    Float64MultiArray, spun by the same executor the nodes use (EventsExecutor, spin_once loop).
+Prints rate (vs 1000 Hz nominal) and |period - 1 ms| p50/p99/max for both, and the ratios
+(targets: rate within 0.5 % of nominal; p99 no worse than the bare timer's).
+
+Usage: python bench/bench_realtime.py [--seconds 5]   (DDS on localhost, ROS_DOMAIN_ID 218)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", "218")
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    p for p in (str(REPO), os.environ.get("PYTHONPATH", "")) if p
+)
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from tvsmc_ros.graph import Graph, realtime_overrides, write_params  # noqa: E402
+from tvsmc_ros.nodes.common import STREAM_QOS, make_executor  # noqa: E402
+
+TIMER_TOPIC = "/bench/timer"
+PERIOD = 1e-3
+
+
+def timer_child() -> int:
+    """Child: a bare 1 kHz rclpy timer publishing a small Float64MultiArray."""
+    rclpy.init()
+    node = rclpy.create_node("bench_timer")
+    pub = node.create_publisher(Float64MultiArray, TIMER_TOPIC, STREAM_QOS)
+    node.create_timer(PERIOD, lambda: pub.publish(Float64MultiArray(data=[0.0, 0.0])))
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def arrivals(
+    node: rclpy.node.Node, topics: dict[str, type], seconds: float, warmup: float = 1.0
+) -> dict[str, np.ndarray]:
+    """Arrival times [s] per topic over ``seconds``, from ``warmup`` after the first message."""
+    times: dict[str, list[float]] = {t: [] for t in topics}
+    subs = [
+        node.create_subscription(
+            cls, topic, lambda m, tt=times[topic]: tt.append(time.monotonic()), STREAM_QOS, raw=True
+        )
+        for topic, cls in topics.items()
+    ]
+    executor = make_executor()
+    executor.add_node(node)
+    end = time.monotonic() + 60.0
+    while not all(times.values()) and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    start = time.monotonic() + warmup
+    stop = start + seconds
+    while time.monotonic() < stop:
+        executor.spin_once(timeout_sec=0.01)
+    executor.remove_node(node)
+    for sub in subs:
+        node.destroy_subscription(sub)
+    out = {}
+    for topic, tt in times.items():
+        t = np.array(tt)
+        out[topic] = t[(t >= start) & (t < stop)]
+    return out
+
+
+def stats(t: np.ndarray) -> dict[str, float]:
+    """Rate [Hz] and period error [ms] percentiles of arrival times ``t`` [s]."""
+    d = np.diff(t)
+    err = np.abs(d - PERIOD) * 1e3
+    return {
+        "rate": (len(t) - 1) / (t[-1] - t[0]),
+        "p50": float(np.percentile(err, 50)),
+        "p99": float(np.percentile(err, 99)),
+        "max": float(err.max()),
+    }
+
+
+def show(name: str, s: dict[str, float]) -> None:
+    print(
+        f"{name:<22} rate {s['rate']:8.1f} Hz ({s['rate'] / 1000.0 - 1.0:+.2%} of nominal) | "
+        f"|period error| p50 {s['p50']:.3f} ms  p99 {s['p99']:.3f} ms  max {s['max']:.3f} ms"
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--timer-child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.timer_child:
+        return timer_child()
+    rclpy.init()
+    node = rclpy.create_node("bench_realtime")
+    child = subprocess.Popen([sys.executable, __file__, "--timer-child"], env=dict(os.environ))
+    try:
+        bare = stats(arrivals(node, {TIMER_TOPIC: Float64MultiArray}, args.seconds)[TIMER_TOPIC])
+    finally:
+        child.send_signal(2)
+        child.wait(10)
+    with tempfile.TemporaryDirectory() as tmp:
+        params = write_params(
+            Path(tmp) / "params.yaml", realtime_overrides(plant={"duration": args.seconds + 30.0})
+        )
+        graph = Graph(params, log_dir=tmp).start()
+        try:
+            got = arrivals(
+                node,
+                {"/effort_controller/commands": Float64MultiArray, "/joint_states": JointState},
+                args.seconds,
+            )
+            ctl = stats(got["/effort_controller/commands"])
+            plant = stats(got["/joint_states"])
+        finally:
+            graph.stop()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    show("bare create_timer", bare)
+    show("graph plant states", plant)
+    show("graph commands", ctl)
+    print(
+        f"rate error: graph {abs(ctl['rate'] / 1000.0 - 1.0):.2%} (target <= 0.5 %), "
+        f"bare timer {abs(bare['rate'] / 1000.0 - 1.0):.2%}"
+    )
+    print(f"p99 ratio graph / bare timer: {ctl['p99'] / bare['p99']:.2f} (target <= 1.0)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
