@@ -20,7 +20,6 @@ EXTRAS = {
         "ros-jazzy-rcl-interfaces>=2.0",
         "ros-jazzy-ament-index-python>=1.8",
         "numpy>=1.24",
-        "scipy>=1.10",
         "mcap>=1.1",
         "zstandard>=0.21",
         "pyyaml>=6.0",
@@ -28,8 +27,10 @@ EXTRAS = {
         "rich>=13.0",
     ],
     "fast": ["numba>=0.58"],
+    "sweep": ["dask[distributed]>=2024.1"],
     "test": [
         "pytest>=7.4",
+        "scipy>=1.10",
         "rosbags>=0.10",
         "mcap-ros2-support>=0.5",
         "hypothesis>=6.80",

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Shared setup for scripts/run.sh and scripts/test.sh. Source it, do not execute it:
 #   source scripts/setup_env.sh
-# Creates or updates <repo>/.venv, installs the package editable with .[pypi,fast,test] from
+# Creates or updates <repo>/.venv, installs the package editable with .[pypi,fast,sweep,test] from
 # PyPI, and exports the environment every ROS process here needs. Idempotent: pip runs only when
 # setup.py / setup.cfg / package.xml / the Python version / the repo path changed (hash kept in
 # .venv).
 # Variables: TVSMC_PYTHON (interpreter to build the venv from, default python3),
-#            TVSMC_VENV (venv folder, default <repo>/.venv), TVSMC_EXTRAS (default pypi,fast,test).
+#            TVSMC_VENV (venv folder, default <repo>/.venv), TVSMC_EXTRAS (default pypi,fast,sweep,test).
 
 tvsmc_die() {
     echo "setup_env: $*" >&2
@@ -52,7 +52,7 @@ tvsmc_setup_env() {
     repo="$(cd "$here/.." && pwd)"
     py="${TVSMC_PYTHON:-python3}"
     venv="${TVSMC_VENV:-$repo/.venv}"
-    extras="${TVSMC_EXTRAS:-pypi,fast,test}"
+    extras="${TVSMC_EXTRAS:-pypi,fast,sweep,test}"
 
     command -v "$py" >/dev/null 2>&1 \
         || tvsmc_die "no '$py' on PATH: install Python 3.11 (Debian 12: apt-get install python3)" \

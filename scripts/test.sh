@@ -16,7 +16,7 @@ MODULES = [
     "rclpy", "rclpy.node", "sensor_msgs.msg", "std_msgs.msg", "trajectory_msgs.msg",
     "rosgraph_msgs.msg", "std_srvs.srv", "builtin_interfaces.msg", "rcl_interfaces.msg",
     "ament_index_python", "numpy", "scipy", "mcap", "zstandard", "yaml", "matplotlib", "rich",
-    "pytest", "rosbags", "mcap_ros2", "hypothesis", "colcon_core", "colcon_ros",
+    "pytest", "rosbags", "mcap_ros2", "hypothesis", "dask", "distributed", "colcon_core", "colcon_ros",
     "colcon_python_setup_py",
 ]
 missing = []
@@ -38,7 +38,7 @@ if not missing:
 if missing:
     print("test.sh preflight FAILED: these imports do not work:", file=sys.stderr)
     print("\n".join(missing), file=sys.stderr)
-    print("fix: bash scripts/setup_env.sh installs .[pypi,fast,test]; "
+    print("fix: bash scripts/setup_env.sh installs .[pypi,fast,sweep,test]; "
           "delete .venv to rebuild it from scratch", file=sys.stderr)
     sys.exit(1)
 print(f"test.sh preflight ok: rclpy ({rmw}) and all message packages import", file=sys.stderr)

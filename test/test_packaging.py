@@ -20,7 +20,7 @@ CORE = REPO / "tvsmc_ros" / "core"
 EXEC_DEPENDS = {
     "rclpy", "sensor_msgs", "std_msgs", "trajectory_msgs", "rosgraph_msgs", "std_srvs",
     "builtin_interfaces", "rcl_interfaces", "ament_index_python", "python3-numpy",
-    "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-zstandard",
+    "python3-yaml", "python3-matplotlib", "python3-zstandard",
 }
 CONSOLE_SCRIPTS = {
     "tvsmc": "tvsmc_ros.tools.cli:main",
@@ -34,11 +34,12 @@ EXTRAS = {
         "ros-jazzy-rclpy", "ros-jazzy-sensor-msgs", "ros-jazzy-std-msgs",
         "ros-jazzy-trajectory-msgs", "ros-jazzy-rosgraph-msgs", "ros-jazzy-std-srvs",
         "ros-jazzy-builtin-interfaces", "ros-jazzy-rcl-interfaces", "ros-jazzy-ament-index-python",
-        "numpy", "scipy", "mcap", "zstandard", "pyyaml", "matplotlib", "rich",
+        "numpy", "mcap", "zstandard", "pyyaml", "matplotlib", "rich",
     },
     "fast": {"numba"},
+    "sweep": {"dask"},
     "test": {
-        "pytest", "rosbags", "mcap-ros2-support", "hypothesis", "ruff", "colcon-core",
+        "pytest", "scipy", "rosbags", "mcap-ros2-support", "hypothesis", "ruff", "colcon-core",
         "colcon-ros", "colcon-python-setup-py",
     },
 }

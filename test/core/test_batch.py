@@ -9,6 +9,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from tvsmc_ros.core.batch import (
     concat_results,
     simulate_batch,
 )
-from tvsmc_ros.core.batch_laws import BATCH_MODES, build_batch_law
+from tvsmc_ros.core.batch_laws import BATCH_MODES, HANDLED_OPTIONS, build_batch_law
 from tvsmc_ros.core.batch_plant import (
     arm_constants,
     batch_rk4,
@@ -30,7 +31,7 @@ from tvsmc_ros.core.batch_plant import (
     batch_rk4_loop,
 )
 from tvsmc_ros.core.config import ConfigError
-from tvsmc_ros.core.controllers import build_controller
+from tvsmc_ros.core.controllers import CONTROLLERS, build_controller
 from tvsmc_ros.core.integrators import rk4_two_link
 from tvsmc_ros.core.jit import JIT_ENABLED
 from tvsmc_ros.core.metrics import compute_metrics
@@ -93,6 +94,11 @@ def test_every_run_equals_the_per_run_simulate(mode: str) -> None:
             "aitsmc",
             {"integral_init": "cancel", "psi_error": "e1", "a_hat_dead_zone": 0.01},
             "printed",
+        ),
+        (
+            "aitsmc",
+            {"feedback_sign": "plus", "exponent_pair": "printed", "unit_vector": "literal"},
+            "physical",
         ),
     ],
 )
@@ -305,6 +311,20 @@ def test_build_batch_law_refuses_unknown_modes_and_options() -> None:
     with pytest.raises(ConfigError, match="n_runs"):
         build_batch_law("ctpd", nominal, 0)
     assert build_batch_law("atvsmc", nominal, 3).mode == "atvsmc"
+
+
+@pytest.mark.parametrize("mode", BATCH_MODES)
+def test_every_option_of_the_scalar_law_is_implemented_by_the_batched_law(mode: str) -> None:
+    # a new option of a scalar controller must be added to the batched law (and this list)
+    names = {f.name for f in fields(CONTROLLERS[mode][1])}
+    assert names == HANDLED_OPTIONS[mode], names ^ HANDLED_OPTIONS[mode]
+
+
+def test_an_unimplemented_option_is_refused_not_ignored(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(HANDLED_OPTIONS, "ctpd", frozenset(("Kp", "Kd", "tau_max")))
+    build_batch_law("ctpd", TwoLinkParams(), 2)  # default value: same law, accepted
+    with pytest.raises(ConfigError, match="not implemented by the batched ctpd"):
+        build_batch_law("ctpd", TwoLinkParams(), 2, {"saturation": "tanh"})
 
 
 def test_concat_refuses_mixed_results() -> None:

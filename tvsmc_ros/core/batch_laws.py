@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,7 @@ from numpy.typing import NDArray
 from tvsmc_ros.core.batch_plant import arm_constants, batch_terms
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.controllers import CONTROLLERS
-from tvsmc_ros.core.controllers.aitsmc import N_PSI, AITSMCConfig
+from tvsmc_ros.core.controllers.aitsmc import FEEDBACK_SIGNS, N_PSI, AITSMCConfig
 from tvsmc_ros.core.controllers.anftsmc import ANFTSMCConfig
 from tvsmc_ros.core.controllers.common import UNIT_VECTOR_CODES, per_joint
 from tvsmc_ros.core.controllers.ctpd import CTPDConfig
@@ -277,11 +278,13 @@ def aitsmc_batch_law(
     eps: float,
     mu: float,
     dead_zone: float,
+    fb_sign: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """AITSMC law (eqs 83-86) per run.
 
     ``kk`` (6,) = [k1_1, k1_2, k2_1, k2_2, k_1, k_2]; ``a_hat`` (7, R); ``I1, I2`` the
-    integral states. Returns (τ1, τ2 [N m], I'1, I'2 [rad/s^2], Ψ (7, R), χ(s) [rad/s]).
+    integral states; ``fb_sign`` the sign of τ1's feedback term (-1 ``minus``, +1 ``plus``).
+    Returns (τ1, τ2 [N m], I'1, I'2 [rad/s^2], Ψ (7, R), χ(s) [rad/s]).
     """
     g21 = batch_sig(e21, r2)
     g22 = batch_sig(e22, r2)
@@ -314,8 +317,8 @@ def aitsmc_batch_law(
     safe = np.where(pos, den, 1.0)
     u1 = np.where(pos, s1 / safe, 0.0)
     u2 = np.where(pos, s2 / safe, 0.0)
-    v1 = ddqd1 - f1 - kk[4] * s1 - gain * u1
-    v2 = ddqd2 - f2 - kk[5] * s2 - gain * u2
+    v1 = ddqd1 + fb_sign * f1 - kk[4] * s1 - gain * u1
+    v2 = ddqd2 + fb_sign * f2 - kk[5] * s2 - gain * u2
     tau1, tau2 = nominal_torque(c0, physical, q1, q2, dq1, dq2, v1, v2)
     chi = np.where(s_norm > dead_zone, s_norm + mu, 0.0)
     return tau1, tau2, f1, f2, psi, chi
@@ -723,6 +726,7 @@ class BatchAITSMC(BatchLaw):
             c.boundary_epsilon,
             c.mu,
             c.a_hat_dead_zone,
+            FEEDBACK_SIGNS[c.feedback_sign],
         )
         self._f = np.stack([f1, f2])
         self._rate = self._gamma[:, None] * psi * chi
@@ -731,6 +735,40 @@ class BatchAITSMC(BatchLaw):
 
 #: Modes with a batched law.
 BATCH_MODES = ("rtvsmc", "atvsmc", "ctpd", "anftsmc", "aitsmc")
+
+_TVSMC_OPTIONS = frozenset(
+    "tf n p delta K eta d_bounds lambda_gains d_hat_init d_hat_max adapt_dt_max switching "
+    "epsilon rho saturation tau_max inverse_norm".split()
+)
+#: Config options each batched law implements. An option the scalar law gained later is
+#: refused by :func:`build_batch_law` when set to a non-default value (never silently ignored);
+#: ``test_batch.py`` fails as soon as the lists and the config classes differ.
+HANDLED_OPTIONS: dict[str, frozenset[str]] = {
+    "rtvsmc": _TVSMC_OPTIONS,
+    "atvsmc": _TVSMC_OPTIONS,
+    "ctpd": frozenset("Kp Kd saturation tau_max".split()),
+    "anftsmc": frozenset(
+        "alpha beta k1 k2 k eta lambda_gains b_hat_init b_hat_max adapt_dt_max switching "
+        "epsilon rho saturation tau_max".split()
+    ),
+    "aitsmc": frozenset(
+        "exponent_pair k1 k2 k gamma a_hat_init a_hat_max mu a_hat_dead_zone unit_vector "
+        "boundary_epsilon psi_error feedback_sign integral_init adapt_dt_max saturation "
+        "tau_max".split()
+    ),
+}
+
+
+def unhandled_options(mode: str, config: Any) -> list[str]:
+    """Options of ``config`` that the batched law of ``mode`` does not implement and that
+    differ from their defaults."""
+    default = type(config)()
+    return sorted(
+        f.name
+        for f in fields(config)
+        if f.name not in HANDLED_OPTIONS[mode]
+        and getattr(config, f.name) != getattr(default, f.name)
+    )
 
 
 def build_batch_law(
@@ -752,7 +790,8 @@ def build_batch_law(
     Raises
     ------
     ConfigError
-        On an unknown mode or an invalid option.
+        On an unknown mode, an invalid option, or an option the batched law does not implement
+        set to a non-default value.
     """
     if mode not in BATCH_MODES:
         raise ConfigError("mode", mode, f"must be one of {', '.join(BATCH_MODES)}")
@@ -765,6 +804,13 @@ def build_batch_law(
         cfg = cfg_cls.from_mapping(config)
     else:
         raise ConfigError("config", config, f"must be a {cfg_cls.__name__} or a mapping")
+    missing = unhandled_options(mode, cfg)
+    if missing:
+        raise ConfigError(
+            "config",
+            ", ".join(missing),
+            f"not implemented by the batched {mode} law (batch_laws.py)",
+        )
     if mode in ("rtvsmc", "atvsmc"):
         return BatchTVSMC(cfg, nominal, n_runs, adaptive=mode == "atvsmc")
     if mode == "ctpd":
