@@ -89,6 +89,17 @@ def node_command(
     ]
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the parent process dies (Linux prctl)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+    except OSError:
+        pass
+
+
 class Graph:
     """The node processes of one run.
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from std_srvs.srv import Trigger
 
 from tvsmc_ros.core.simulation import paper_scenario, run
 from tvsmc_ros.graph import DEFAULT_PARAMS, NODES, Graph, load_params
@@ -33,10 +34,21 @@ def _flatten(d: dict, prefix: str = "") -> set[str]:
 
 
 def _lockstep_run(tmp: Path, env: dict[str, str], check_params: bool = False) -> tuple:
-    graph = start_graph(tmp, env, {"plant": {"duration": DURATION}})
+    graph = start_graph(tmp, env, {"plant": {"duration": DURATION, "wait_for_start": True}})
     probe = Probe()
     declared: dict[str, list[str]] = {}
     try:
+        # Step 0 only once this probe listens (as `tvsmc run` does for the recorder).
+        matched = probe.spin_until(
+            lambda: (
+                probe.node.count_publishers("/joint_states") > 0
+                and probe.node.count_publishers("/tvsmc/diagnostics") > 0
+            ),
+            timeout=60.0,
+        )
+        assert matched, "graph did not come up\n" + logs(graph)
+        probe.spin_until(lambda: False, timeout=0.3)
+        assert probe.call(Trigger, "/plant/start", Trigger.Request()).success
         n_final = int(round(DURATION * 1e9 / H_NS)) * H_NS
         ok = probe.spin_until(lambda: n_final in probe.data.states, timeout=90.0)
         assert ok, "plant never published the final state\n" + logs(graph)

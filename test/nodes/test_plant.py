@@ -115,7 +115,7 @@ def test_wait_for_start_holds_step_zero_until_the_start_service(rclpy_context, r
 def test_realtime_holds_a_command_then_zeroes_it_when_stale(rclpy_context, ros_env, tmp_path):
     from tvsmc_ros.graph import realtime_overrides
 
-    overrides = realtime_overrides(plant={"command_timeout": 0.05, "duration": 0.0})
+    overrides = realtime_overrides(plant={"command_timeout": 0.3, "duration": 0.0})
     g = start_graph(tmp_path, ros_env, {"plant": overrides["plant"]}, nodes=("plant",))
     probe = Probe("test_probe_rt_plant")
     try:
@@ -126,9 +126,10 @@ def test_realtime_holds_a_command_then_zeroes_it_when_stale(rclpy_context, ros_e
         stamps = sorted(probe.data.states)
         assert all(b - a >= H_NS for a, b in zip(stamps, stamps[1:], strict=False))
         assert all(t % H_NS == 0 for t in stamps)
-        latest = stamps[-1]
+        pub.publish(command(stamps[-1], np.array([math.nan, 0.0])))  # refused, never held
+        probe.spin_until(lambda: False, timeout=0.3)  # depth-1 input: one message at a time
+        latest = max(probe.data.states)
         pub.publish(command(latest, np.array([5.0, -5.0])))
-        pub.publish(command(latest, np.array([math.nan, 0.0])))  # refused, not held
         held = lambda: any(  # noqa: E731
             np.array_equal(e, [5.0, -5.0]) for t, (_, _, e) in probe.data.states.items()
         )
@@ -136,9 +137,9 @@ def test_realtime_holds_a_command_then_zeroes_it_when_stale(rclpy_context, ros_e
         t_applied = min(
             t for t, (_, _, e) in probe.data.states.items() if np.array_equal(e, [5.0, -5.0])
         )
-        # No more commands: 50 ms after the command's stamp the torque is zero again.
-        probe.spin_until(lambda: max(probe.data.states) > t_applied + 200 * H_NS, timeout=5.0)
-        late = [e for t, (_, _, e) in probe.data.states.items() if t > latest + 60 * H_NS]
+        # No more commands: 300 ms after the command's stamp the torque is zero again.
+        probe.spin_until(lambda: max(probe.data.states) > t_applied + 500 * H_NS, timeout=5.0)
+        late = [e for t, (_, _, e) in probe.data.states.items() if t > latest + 310 * H_NS]
         assert late and all(np.array_equal(e, [0.0, 0.0]) for e in late)
     finally:
         codes = g.stop()

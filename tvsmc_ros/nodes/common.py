@@ -53,10 +53,11 @@ CLOCK_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-#: /joint_states, commands, diagnostics: reliable, volatile, room for short bursts.
+#: /joint_states, commands, diagnostics: reliable, volatile; a deep history so that a slower
+#: reader (recorder, test probe) loses nothing while it catches up (about 1 s at 1 kHz).
 STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

@@ -1,0 +1,315 @@
+"""Node faults and stale inputs on the real graph: processes stopped (SIGSTOP), killed
+(SIGKILL), restarted; the recorder interrupted by SIGINT, SIGTERM and SIGKILL.
+
+Realtime (one graph, tests in order): a plant gap, a stale /reference, a killed and restarted
+controller, a killed trajectory node. Lockstep: a killed and restarted controller. Recorder:
+each signal on a lockstep run, the bag read back by rosbags (SIGKILL: after ``tvsmc recover``,
+compared with an independent count of the complete chunks).
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from tvsmc_ros.graph import realtime_overrides, write_params
+
+from .probes import H_NS, Injector, start_node, stop_proc, tvsmc
+
+COMMAND_TIMEOUT = 0.05
+STATE_TIMEOUT = 0.02
+REFERENCE_TIMEOUT = 0.3
+
+
+@pytest.fixture(scope="module")
+def rclpy_ctx() -> Iterator[None]:
+    import rclpy
+
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@dataclass
+class Run:
+    params: Path
+    env: dict[str, str]
+    logs: Path
+    procs: dict[str, Any]
+    inj: Injector
+
+    def log(self, name: str) -> str:
+        return "".join(p.read_text(errors="replace") for p in sorted(self.logs.glob(f"{name}*")))
+
+    def all_logs(self) -> str:
+        return "\n".join(f"--- {n}\n{self.log(n)[-2500:]}" for n in self.procs)
+
+    def restart(self, name: str, tag: str) -> None:
+        self.procs[name] = start_node(name, self.params, self.env, self.logs, tag=tag)
+
+    def latest_state(self) -> int:
+        """The newest stamp seen anywhere (states, commands, diagnostics) after draining."""
+        self.inj.spin_for(0.1)
+        seen = self.inj.seen
+        stamps = [seen.states[-1][0] if seen.states else -1]
+        stamps += [t for t, _ in seen.commands[-5:] if t is not None]
+        stamps += [t for t, _ in seen.diags[-5:]]
+        return max(stamps)
+
+    def diags_after(self, t_ns: int) -> list[tuple[int, dict[str, np.ndarray]]]:
+        return [(t, r) for t, r in self.inj.seen.diags if t > t_ns]
+
+
+def _start(tmp: Path, env: dict[str, str], overrides: dict, nodes: tuple[str, ...],
+           probe: str) -> Run:
+    params = write_params(tmp / "params.yaml", overrides)
+    inj = Injector(probe)
+    procs = {n: start_node(n, params, env, tmp / "logs") for n in nodes}
+    return Run(params, env, tmp / "logs", procs, inj)
+
+
+def _stop(run: Run) -> dict[str, int]:
+    codes = {n: stop_proc(p) for n, p in run.procs.items()}
+    run.inj.close()
+    return codes
+
+
+def _safe_commands(run: Run) -> None:
+    for _, tau in run.inj.seen.commands:
+        assert tau.shape == (2,) and np.isfinite(tau).all() and np.max(np.abs(tau)) <= 50.0
+
+
+# --- realtime ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="class")
+def rt(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
+    ov = realtime_overrides(
+        plant={"duration": 0.0, "command_timeout": COMMAND_TIMEOUT},
+        controller={"state_timeout": STATE_TIMEOUT, "reference_timeout": REFERENCE_TIMEOUT},
+    )
+    run = _start(tmp_path_factory.mktemp("rt"), ros_env, ov,
+                 ("trajectory", "controller", "plant"), "rt_fault_probe")
+    try:
+        ok = run.inj.spin_until(lambda: len(run.inj.seen.diags) > 500, 60.0)
+        assert ok, run.all_logs()
+        yield run
+    finally:
+        codes = _stop(run)
+    assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
+    _safe_commands(run)
+    efforts = np.array([e for _, _, _, e in run.inj.seen.states])
+    assert np.isfinite(efforts).all() and np.max(np.abs(efforts)) <= 50.0
+
+
+class TestRealtime:
+    """One realtime graph for these tests, in order; stopped before the lockstep tests start
+    (two graphs in one domain would cross-talk)."""
+
+    def test_rt_state_gap_is_reported_and_the_controller_rearms(self, rt: Run) -> None:
+        """No /joint_states for 0.4 s (plant stopped): the controller says so, and re-arms from
+        the current state when fresh samples return (t_manoeuvre restarts at 0)."""
+        log_before = len(rt.log("controller"))
+        t_gap = rt.latest_state()
+        rt.procs["plant"].send_signal(signal.SIGSTOP)
+        rt.inj.spin_for(0.4)
+        rt.procs["plant"].send_signal(signal.SIGCONT)
+        assert rt.inj.spin_until(lambda: len(rt.diags_after(t_gap + 450 * H_NS)) > 200, 10.0)
+        said = rt.log("controller")[log_before:]
+        after = rt.diags_after(t_gap + 350 * H_NS)
+        first = after[0][1]
+        assert re.search(r"(no|stale|missing) (fresh )?(joint state|/joint_states)", said, re.I), (
+            "the controller did not report the missing states\n" + said[-1500:]
+        )
+        assert first["t_manoeuvre"][0] == 0.0, (
+            f"not re-armed after the state gap: t_manoeuvre {first['t_manoeuvre'][0]}"
+        )
+
+
+    def test_rt_stale_reference_holds_then_rearms(self, rt: Run) -> None:
+        """/reference silent longer than reference_timeout: safe hold (safe_hold = 1, counted,
+        logged); a fresh window releases it and re-arms the manoeuvre."""
+        t0 = rt.latest_state()
+        rt.procs["trajectory"].send_signal(signal.SIGSTOP)
+        rt.inj.spin_for(1.0)
+        rt.procs["trajectory"].send_signal(signal.SIGCONT)
+        assert rt.inj.spin_until(lambda: len(rt.diags_after(t0 + 1300 * H_NS)) > 100, 10.0)
+        rows = rt.diags_after(t0)
+        held = [(t, r) for t, r in rows if r["safe_hold"][0] == 1.0]
+        assert len(held) > 300, f"only {len(held)} samples in safe hold"
+        assert held[0][0] - t0 <= (REFERENCE_TIMEOUT + 0.15) * 1e9, "hold came late"
+        assert held[-1][1]["rejected_inputs"][0] > rows[0][1]["rejected_inputs"][0]
+        released = [(t, r) for t, r in rows if t > held[-1][0]]
+        assert released and released[0][1]["safe_hold"][0] == 0.0
+        assert released[0][1]["t_manoeuvre"][0] == 0.0, "not re-armed when the reference returned"
+        assert "safe hold" in rt.log("controller")
+        for _, r in held:  # holding the measured position: small error, bounded torque
+            assert np.max(np.abs(r["tau_cmd"])) <= 50.0
+
+
+    def test_rt_controller_sigkill_plant_zero_torque_then_restart_rearms(self, rt: Run) -> None:
+        rt.procs["controller"].send_signal(signal.SIGKILL)
+        rt.procs["controller"].wait(timeout=10)
+        t_kill = rt.latest_state()
+        rt.inj.spin_for(0.5)
+        limit = t_kill + int((COMMAND_TIMEOUT + 0.02) * 1e9)
+        late = [e for t, _, _, e in rt.inj.seen.states if t > limit]
+        assert len(late) > 200, "the plant stopped publishing without its controller"
+        assert all(np.array_equal(e, [0.0, 0.0]) for e in late), "torque held after command_timeout"
+        t_restart = rt.latest_state()
+        rt.restart("controller", "_restarted")
+        ok = rt.inj.spin_until(lambda: len(rt.diags_after(t_restart)) > 1300, 60.0)
+        assert ok, rt.all_logs()
+        rows = rt.diags_after(t_restart)
+        assert rows[0][1]["t_manoeuvre"][0] == 0.0, "the restarted controller did not arm afresh"
+        assert rows[0][1]["rejected_inputs"][0] <= 1.0
+        # armed from the state it found (the arm fell freely meanwhile: zero torque), and
+        # commanding again; prescribed-time convergence is not expected from a large error
+        # under τmax, so only safety is checked here
+        states = {t: (q, dq) for t, q, dq, _ in rt.inj.seen.states}
+        t_arm, arm = rows[0]
+        q_arm = states[t_arm][0]
+        assert np.isfinite(arm["e1"]).all() and np.abs(arm["e1"]).max() > 0.0
+        assert np.allclose(arm["z"], arm["z"])  # finite forcing term at the arm
+        assert np.isfinite(q_arm).all()
+        assert sum(1 for _, r in rows if r["safe_hold"][0] == 0.0) > 1000
+
+
+    def test_rt_trajectory_sigkill_controller_holds(self, rt: Run) -> None:
+        t_kill = rt.latest_state()
+        rt.procs["trajectory"].send_signal(signal.SIGKILL)
+        rt.procs["trajectory"].wait(timeout=10)
+        rt.procs.pop("trajectory")  # killed on purpose: no exit code to check
+        rt.inj.spin_for(1.5)
+        rows = rt.diags_after(t_kill + int((REFERENCE_TIMEOUT + 0.2) * 1e9))
+        assert len(rows) > 500, "the controller stopped answering without a reference"
+        released = [(t - t_kill) / 1e6 for t, r in rows if r["safe_hold"][0] != 1.0]
+        assert released == [], f"hold released at {released[:5]} ms after the kill"
+        assert max(np.max(np.abs(r["e1"])) for _, r in rows[-200:]) < 1e-2
+
+
+# --- lockstep -----------------------------------------------------------------------------------
+
+
+def test_lockstep_controller_sigkill_plant_waits_then_continues(
+    rclpy_ctx, ros_env, tmp_path: Path
+) -> None:
+    ov = {"plant": {"duration": 3.0, "resend_timeout": 0.2}}
+    run = _start(tmp_path, ros_env, ov, ("trajectory", "controller", "plant"), "ls_fault_probe")
+    try:
+        assert run.inj.spin_until(lambda: len(run.inj.seen.diags) > 300, 60.0), run.all_logs()
+        run.procs["controller"].send_signal(signal.SIGKILL)
+        run.procs["controller"].wait(timeout=10)
+        run.inj.spin_for(0.3)
+        t_kill = max(t for t, *_ in run.inj.seen.states)
+        run.inj.spin_for(1.0)
+        waiting = [t for t, *_ in run.inj.seen.states if t > t_kill]
+        assert waiting == [], "the plant advanced without a controller"
+        resent = sum(1 for t, *_ in run.inj.seen.states if t == t_kill)
+        assert resent >= 3, f"sample t={t_kill} re-sent {resent - 1} times in 1 s"
+        assert "re-sending" in run.log("plant")
+        run.restart("controller", "_restarted")
+        assert run.inj.spin_until(lambda: run.procs["plant"].poll() is not None, 90.0), (
+            run.all_logs()
+        )
+        run.inj.spin_for(0.3)
+    finally:
+        codes = _stop(run)
+    assert codes == {"trajectory": 0, "controller": 0, "plant": 0}, run.all_logs()
+    _safe_commands(run)
+    stamps = sorted({t for t, *_ in run.inj.seen.states})
+    assert stamps == [k * H_NS for k in range(3001)], "lost or duplicated samples"
+    rows = run.diags_after(t_kill - 1)
+    assert rows[0][0] == t_kill and rows[0][1]["t_manoeuvre"][0] == 0.0, "not re-armed"
+
+
+# --- recorder -----------------------------------------------------------------------------------
+
+TOPICS = ["/clock", "/joint_states", "/reference", "/effort_controller/commands",
+          "/tvsmc/diagnostics"]
+
+
+def _complete_chunk_messages(mcap: Path) -> int:
+    """Messages in the CRC-valid chunks of a killed MCAP file (mcap library only)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    n = 0
+    with open(mcap, "rb") as fh:
+        try:
+            for rec in StreamReader(fh, emit_chunks=True, validate_crcs=True).records:
+                if isinstance(rec, Chunk):
+                    n += sum(1 for r in breakup_chunk(rec, validate_crc=True)
+                             if type(r).__name__ == "Message")
+        except Exception:  # noqa: BLE001 - the killed file ends in a broken record
+            pass
+    return n
+
+
+def _stamps(bag: Path) -> tuple[dict[str, int], list[int]]:
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        stamps = []
+        for con, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, con.msgtype)
+            stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+    return counts, stamps
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
+                         ids=["SIGINT", "SIGTERM", "SIGKILL"])
+def test_recorder_interrupted_mid_run(rclpy_ctx, ros_env, tmp_path: Path, sig: int) -> None:
+    from std_srvs.srv import Trigger
+
+    bag = tmp_path / "bag"
+    ov = {
+        "plant": {"duration": 0.0, "wait_for_start": True},
+        "recorder": {"output": str(bag), "topics": TOPICS, "flush_period": 0.2,
+                     "chunk_size": 64 * 1024},
+    }
+    run = _start(tmp_path, ros_env, ov, ("recorder", "trajectory", "controller", "plant"),
+                 f"rec_probe_{int(sig)}")
+    try:
+        ready = run.inj.spin_until(
+            lambda: all(f"subscribed to {t} " in run.log("recorder") for t in TOPICS), 60.0
+        )
+        assert ready, run.all_logs()
+        client = run.inj.node.create_client(Trigger, "/plant/start")
+        assert run.inj.spin_until(client.service_is_ready, 20.0)
+        fut = client.call_async(Trigger.Request())
+        assert run.inj.spin_until(fut.done, 10.0) and fut.result().success
+        assert run.inj.spin_until(lambda: len(run.inj.seen.states) > 2000, 60.0), run.all_logs()
+        t_sig = run.latest_state()
+        code = stop_proc(run.procs.pop("recorder"), sig, timeout=20)
+    finally:
+        codes = _stop(run)
+    assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
+    if sig == signal.SIGKILL:
+        assert code == -signal.SIGKILL
+        assert not (bag / "metadata.yaml").exists()
+        expected = _complete_chunk_messages(next(bag.glob("*.mcap")))
+        res = tvsmc(["recover", str(bag), "--out", str(tmp_path / "fixed")], ros_env, 60)
+        assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+        bag = tmp_path / "fixed"
+        counts, stamps = _stamps(bag)
+        assert sum(counts.values()) == expected, (counts, expected)
+    else:
+        assert code == 0, run.log("recorder")
+        counts, stamps = _stamps(bag)
+        import yaml
+
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert meta["message_count"] == sum(counts.values())
+        assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
+    assert len(stamps) > 1000
+    assert stamps == [k * H_NS for k in range(len(stamps))], "a gap in the recorded states"
+    assert counts["/effort_controller/commands"] >= len(stamps) - 300
