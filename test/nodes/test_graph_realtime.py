@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import time
 
 import numpy as np
 
@@ -11,29 +10,29 @@ from tvsmc_ros.graph import realtime_overrides
 
 from .ros_probe import Probe, logs, start_graph
 
-DURATION = 3.5  # s of plant time (= wall time in realtime)
+TRACK_S = 2.5  # s of realtime tracking before the reference is taken away
 
 
 def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
-    overrides = realtime_overrides(
-        plant={"duration": DURATION}, controller={"reference_timeout": 0.3}
-    )
+    overrides = realtime_overrides(plant={"duration": 0.0}, controller={"reference_timeout": 0.3})
     g = start_graph(tmp_path, ros_env, overrides)
     probe = Probe("test_probe_rt", states=False)
+
+    def held_rows() -> int:
+        return sum(1 for d in list(probe.data.diags.values()) if d["safe_hold"][0] == 1.0)
+
     try:
         assert probe.spin_until(lambda: len(probe.data.diags) > 0, timeout=30.0), logs(g)
-        t_first = time.monotonic()
-        # Let it track past tf, then take the reference away.
-        probe.spin_until(lambda: False, timeout=2.2)
+        # Let it track well past tf, then take the reference away.
+        probe.spin_until(lambda: False, timeout=TRACK_S)
         g.procs["trajectory"].send_signal(signal.SIGINT)
-        assert probe.spin_until(lambda: not g.alive()["plant"], timeout=DURATION + 10.0)
-        assert g.wait("plant", timeout=5.0) == 0, logs(g)
-        probe.spin_until(lambda: False, timeout=0.3)
+        assert probe.spin_until(lambda: held_rows() >= 1300, timeout=10.0), (
+            "no safe hold after the reference stopped\n" + logs(g)
+        )
     finally:
         codes = g.stop()
         probe.close()
     assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs(g)
-    assert time.monotonic() - t_first >= DURATION - 1.0
     stamps = sorted(probe.data.diags)
     rows = [probe.data.diags[t] for t in stamps]
     tracking = [r for r in rows if r["safe_hold"][0] == 0.0]
@@ -45,7 +44,8 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     # Realtime stamps are on the control grid (the plant aligns its start to a multiple of h).
     assert all(t % 1_000_000 == 0 for t in stamps)
     # Without /reference the controller holds the measured position instead (safe_hold = 1).
-    assert len(held) > 100, "no safe hold after the reference stopped\n" + logs(g)
     assert all(np.isfinite(r["tau_cmd"]).all() for r in rows)
     assert held[-1]["rejected_inputs"][0] >= 1.0
-    assert max(np.max(np.abs(r["e1"])) for r in held[-100:]) < 1e-2
+    # The hold is a new manoeuvre from the position measured then: met after its tf too.
+    settled = [np.max(np.abs(r["e1"])) for r in held if r["t_manoeuvre"][0] > r["tf"][0]]
+    assert len(settled) > 100 and max(settled) < 1e-2

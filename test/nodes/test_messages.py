@@ -55,7 +55,8 @@ def test_state_codec_refuses_malformed_states():
         "NaN": joint_state(0, NAMES, np.array([math.nan, 1.0]), q, q),
         "inf": joint_state(0, NAMES, q, np.array([1.0, math.inf]), q),
         "length": joint_state(0, NAMES, np.array([1.0, 2.0, 3.0]), q, q),
-        "names": joint_state(0, ["joint2", "joint1"], q, q, q),
+        "names": joint_state(0, ["joint2", "joint3"], q, q, q),
+        "twice": joint_state(0, ["joint1", "joint1"], q, q, q),
     }
     for why, msg in cases.items():
         with pytest.raises(MessageError):
@@ -145,3 +146,18 @@ def test_reference_window_refuses_malformed():
         )
     with pytest.raises(cdr.CdrError):
         cdr.Reader(b"\x00\x00\x00\x00")  # big-endian / not CDR_LE
+
+
+def test_other_joint_orders_are_reordered_by_name():
+    codec = StateCodec(NAMES)
+    msg = joint_state(
+        9, ["joint2", "joint1"], np.array([2.0, 1.0]), np.array([20.0, 10.0]), np.array([0.2, 0.1])
+    )
+    got = codec.decode(serialize_message(msg))
+    assert got.q.tolist() == [1.0, 2.0] and got.dq.tolist() == [10.0, 20.0]
+    assert got.effort.tolist() == [0.1, 0.2]
+    q = np.array([[2.0, 1.0], [4.0, 3.0]])
+    w = ReferenceWindow.from_bytes(
+        reference_bytes(0, 1_000_000, ["joint2", "joint1"], q, q, q), NAMES
+    )
+    assert w.q.tolist() == [[1.0, 2.0], [3.0, 4.0]]

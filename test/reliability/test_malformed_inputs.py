@@ -15,7 +15,6 @@ effort in /joint_states stays finite, within the clip, and falls to zero after
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from .probes import one_line_failure, sentinel_dir, snapshot, tvsmc
 from .probes import node_run as run_node
+from .probes import one_line_failure, sentinel_dir, snapshot, tvsmc
 
 # (node, YAML text of the file, word the error line must contain)
 NODE_CASES = [

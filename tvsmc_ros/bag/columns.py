@@ -18,8 +18,12 @@ Memory: one decompressed chunk at a time plus the columns kept.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import re
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -49,8 +53,10 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 NS = 1_000_000_000
 _STAMP_LABEL = re.compile(r"^stamp=(\d+)\.(\d{9})$")
 _TEMPLATE_ROUNDS = 8
-BATCH_BYTES = 8 << 20
-"""Decompressed chunks are decoded in batches of about this many bytes."""
+BATCH_BYTES = 1 << 20
+"""Decompressed chunks smaller than this are merged into batches of about this many bytes
+(amortises the fixed cost per decoding pass); larger chunks are decoded on their own, where
+evenly spaced messages are read through zero-copy strided views."""
 
 Meta = tuple[object, ...]
 Arrays = dict[str, NDArray]
@@ -268,16 +274,24 @@ def _merge(ranges: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
 
 @dataclass
 class _Plan:
-    """A template compiled for whole-row decoding (cached per topic and message length)."""
+    """A template compiled for whole-row decoding (cached per topic and message length).
+
+    Every check and every value read is one gather of typed values (unaligned, at byte offsets
+    of the row) into a contiguous block, so the cost per message does not grow with the number
+    of structure ranges or value runs of the layout.
+    """
 
     t: Template
     raw: NDArray[np.uint8]
     struct_idx: NDArray[np.int64]
-    ranges: list[tuple[int, int]]
     select: dict[str, NDArray[np.intp]]
-    struct_words: NDArray[np.int64]
-    struct_ref: NDArray[np.uint64]
-    float_cols: NDArray[np.int64]
+    word_code: str
+    word_offs: NDArray[np.int64]
+    word_mask: NDArray[np.uint64] | NDArray[np.uint8]
+    word_ref: NDArray[np.uint64] | NDArray[np.uint8]
+    digit_offs: NDArray[np.int64]
+    digit_split: list[tuple[str, int, int]]
+    float_offs: NDArray[np.int64]
     float_split: list[tuple[str, int, int]]
     int_cols: dict[str, tuple[list[str], NDArray[np.int64]]]
 
@@ -287,10 +301,40 @@ def _byte_cols(offsets: Sequence[int], width: int) -> NDArray[np.int64]:
     return (off[:, None] + np.arange(width, dtype=np.int64)).ravel()
 
 
+def _cover_words(mask: NDArray[np.bool_], width: int) -> list[int]:
+    """Offsets of ``width``-byte words (inside the row) covering every set byte of ``mask``."""
+    length = mask.size
+    offs: list[int] = []
+    covered = 0
+    for i in np.flatnonzero(mask).tolist():
+        if i < covered:
+            continue
+        w = min(i, length - width)
+        offs.append(w)
+        covered = w + width
+    return offs
+
+
 def _compile(t: Template, raw: bytes, select: dict[str, NDArray[np.intp]] | None) -> _Plan:
     merged = _merge(t.struct)
     parts = [np.arange(a, b, dtype=np.int64) for a, b in merged]
     struct_idx = np.concatenate(parts) if parts else np.empty(0, np.int64)
+    raw_u8 = np.frombuffer(raw, dtype=np.uint8)
+    length = raw_u8.size
+    # structure bytes compared as masked 8-byte words (bytes for messages under 8 bytes)
+    width, code = (8, "<u8") if length >= 8 else (1, "u1")
+    mask = np.zeros(length, dtype=bool)
+    mask[struct_idx] = True
+    word_offs = _cover_words(mask, width)
+    byte_mask = np.where(mask, np.uint8(0xFF), np.uint8(0))
+    cols = _byte_cols(word_offs, width)
+    word_mask = byte_mask[cols].view(code)
+    word_ref = (raw_u8[cols] & byte_mask[cols]).view(code)
+    digit_offs: list[int] = []
+    digit_split: list[tuple[str, int, int]] = []
+    for name, (off, w) in t.digits.items():
+        digit_split.append((name, len(digit_offs), len(digit_offs) + w))
+        digit_offs.extend(range(off, off + w))
     float_offs: list[int] = []
     split: list[tuple[str, int, int]] = []
     for name, (off, n) in t.floats.items():
@@ -300,24 +344,24 @@ def _compile(t: Template, raw: bytes, select: dict[str, NDArray[np.intp]] | None
         split.append((name, first, len(float_offs)))
     e = "<" if t.little else ">"
     ints: dict[str, tuple[list[str], list[int]]] = {}
-    for name, (off, code) in t.ints.items():
-        names, offs = ints.setdefault(e + code, ([], []))
+    for name, (off, icode) in t.ints.items():
+        names, offs = ints.setdefault(e + icode, ([], []))
         names.append(name)
         offs.append(off)
-    pad = (-struct_idx.size) % 8
-    words = np.concatenate((struct_idx, np.full(pad, struct_idx[-1] if struct_idx.size else 0)))
-    raw_u8 = np.frombuffer(raw, dtype=np.uint8)
     return _Plan(
         t=t,
         raw=raw_u8,
         struct_idx=struct_idx,
-        ranges=merged,
         select=dict(select or {}),
-        struct_words=words.astype(np.int64),
-        struct_ref=raw_u8[words].view("<u8") if words.size else np.empty(0, np.uint64),
-        float_cols=_byte_cols(float_offs, 8),
+        word_code=code,
+        word_offs=np.asarray(word_offs, dtype=np.int64),
+        word_mask=word_mask,
+        word_ref=word_ref,
+        digit_offs=np.asarray(digit_offs, dtype=np.int64),
+        digit_split=digit_split,
+        float_offs=np.asarray(float_offs, dtype=np.int64),
         float_split=split,
-        int_cols={k: (v[0], _byte_cols(v[1], 4)) for k, v in ints.items()},
+        int_cols={k: (v[0], np.asarray(v[1], dtype=np.int64)) for k, v in ints.items()},
     )
 
 
@@ -333,58 +377,93 @@ def _fits(plan: _Plan, row: NDArray[np.uint8]) -> bool:
     )
 
 
-_MAX_SLICES = 8
-"""Layouts with at most this many structure ranges / value runs are read with slice copies
-(fast, strided); others (e.g. long preview windows) with one column gather."""
+class _Rows2D:
+    """N messages of one length L in a byte buffer: row i is ``buf[offset + i*step :][:L]``.
+
+    Evenly spaced messages (a regular recording) are a zero-copy strided view of the chunk;
+    others are first gathered into a contiguous copy (``step = L``). Bounds are the caller's
+    check (the spans lie inside the buffer); the ``np.ndarray`` constructor re-checks them.
+    """
+
+    __slots__ = ("buf", "offset", "step", "n", "length")
+
+    def __init__(
+        self, buf: NDArray[np.uint8], offset: int, step: int, n: int, length: int
+    ) -> None:
+        self.buf = buf
+        self.offset = offset
+        self.step = step
+        self.n = n
+        self.length = length
+
+    @classmethod
+    def of(cls, buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int) -> _Rows2D:
+        """The messages of ``length`` bytes at ``starts`` of ``buf``."""
+        n = starts.size
+        if n == 0:
+            return cls(np.zeros(length, np.uint8), 0, length, 0, length)
+        step = int(starts[1] - starts[0]) if n > 1 else length
+        if step >= length and (n < 3 or bool(np.all(np.diff(starts) == step))):
+            return cls(buf, int(starts[0]), step, n, length)
+        rows = row_view(buf, starts, length)
+        return cls(np.ascontiguousarray(rows).reshape(-1), 0, length, n, length)
+
+    def row(self, i: int) -> NDArray[np.uint8]:
+        """Bytes of message ``i``."""
+        a = self.offset + i * self.step
+        return self.buf[a : a + self.length]
+
+    def take(self, keep: NDArray[np.bool_]) -> _Rows2D:
+        """The rows where ``keep`` is True (a contiguous copy)."""
+        rows = self.at("u1", np.arange(self.length, dtype=np.int64))[keep]
+        return _Rows2D(rows.reshape(-1), 0, self.length, rows.shape[0], self.length)
+
+    def at(self, code: str, offsets: NDArray[np.int64]) -> NDArray:
+        """Values of dtype ``code`` at byte ``offsets`` of every row -> contiguous (N, K).
+
+        Every offset must satisfy ``0 <= offset <= L - itemsize`` (the plan's offsets do, by
+        construction from a message of length L).
+        """
+        size = np.dtype(code).itemsize
+        if self.n == 0 or offsets.size == 0:
+            return np.empty((self.n, offsets.size), dtype=code)
+        every = np.ndarray(
+            (self.n, self.length - size + 1),
+            dtype=code,
+            buffer=self.buf,
+            offset=self.offset,
+            strides=(self.step, 1),
+        )
+        return every[:, offsets]
 
 
-def _matching(plan: _Plan, rows: NDArray[np.uint8]) -> NDArray[np.bool_]:
-    """Rows whose structure bytes equal the plan's."""
-    ok = np.ones(rows.shape[0], dtype=bool)
-    if len(plan.ranges) <= _MAX_SLICES:
-        blocks = [(rows[:, a:b], plan.raw[a:b]) for a, b in plan.ranges]
-    else:
-        blocks = [(rows.take(plan.struct_words, axis=1).view("<u8"), plan.struct_ref)]
-    for block, ref in blocks:
-        bad = block != ref
-        if bad.any():
-            ok &= ~bad.any(axis=1)
-    for o, w in plan.t.digits.values():
-        d = rows[:, o : o + w]
-        wrong = (d < 48) | (d > 57)
-        if wrong.any():
-            ok &= ~wrong.any(axis=1)
+def _matching(plan: _Plan, rows: _Rows2D) -> NDArray[np.bool_]:
+    """Rows whose structure bytes equal the plan's and whose stamp digits are decimal digits."""
+    words = rows.at(plan.word_code, plan.word_offs)
+    np.bitwise_and(words, plan.word_mask, out=words)
+    ok = (words == plan.word_ref).all(axis=1)
+    if plan.digit_offs.size:
+        d = rows.at("u1", plan.digit_offs)
+        ok &= ((d >= 48) & (d <= 57)).all(axis=1)
     return ok
 
 
-def _extract(plan: _Plan, rows: NDArray[np.uint8]) -> Arrays:
+def _extract(plan: _Plan, rows: _Rows2D) -> Arrays:
     t = plan.t
     e = "<" if t.little else ">"
-    n = rows.shape[0]
     out: Arrays = {}
-    if len(t.ints) <= _MAX_SLICES:
-        for name, (off, code) in t.ints.items():
-            out[name] = rows[:, off : off + 4].copy().view(e + code)[:, 0].astype(np.int64)
-    else:
-        for code, (names, cols) in plan.int_cols.items():
-            block = rows.take(cols, axis=1).view(code).astype(np.int64)
-            for i, name in enumerate(names):
-                out[name] = block[:, i]
-    if len(t.floats) <= _MAX_SLICES:
-        for name, (off, count) in t.floats.items():
-            block = rows[:, off : off + 8 * count].copy().view(e + "f8")
-            idx = plan.select.get(name)
-            out[name] = block if idx is None else block[:, idx]
-    else:
-        floats = rows.take(plan.float_cols, axis=1).view(e + "f8")
-        for name, a, b in plan.float_split:
-            out[name] = np.empty((n, 0)) if a == b else floats[:, a:b]
-    if not t.little:
-        for name in t.floats:
-            out[name] = out[name].astype(np.float64)
-    for name, (off, width) in t.digits.items():
-        d = rows[:, off : off + width].astype(np.int64) - 48
-        out[name] = d @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
+    for code, (names, offs) in plan.int_cols.items():
+        block = rows.at(code, offs).astype(np.int64)
+        for i, name in enumerate(names):
+            out[name] = block[:, i]
+    floats = rows.at(e + "f8", plan.float_offs)
+    for name, a, b in plan.float_split:
+        out[name] = floats[:, a:b] if t.little else floats[:, a:b].astype(np.float64)
+    if plan.digit_split:
+        digits = rows.at("u1", plan.digit_offs).astype(np.int64) - 48
+        for name, a, b in plan.digit_split:
+            width = b - a
+            out[name] = digits[:, a:b] @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
     return out
 
 
@@ -413,17 +492,22 @@ def decode_spans(
     ``cache`` (one per topic, kept across chunks) holds compiled layouts by message length.
     """
     plans: dict[int, object] = {} if cache is None else cache
-    for length in np.unique(spans.length).tolist():
-        sel = np.flatnonzero(spans.length == length)
-        starts = spans.start[sel]
-        log_t = spans.log_time[sel]
-        rows = row_view(buf, starts, length)
+    lengths = spans.length
+    if lengths.size and lengths.min() == lengths.max():
+        groups = [(int(lengths[0]), spans.start, spans.log_time)]
+    else:
+        groups = []
+        for length in np.unique(lengths).tolist():
+            sel = np.flatnonzero(lengths == length)
+            groups.append((length, spans.start[sel], spans.log_time[sel]))
+    for length, starts, log_t in groups:
+        rows = _Rows2D.of(buf, starts, length)
         for _ in range(_TEMPLATE_ROUNDS):
-            if rows.shape[0] == 0:
+            if rows.n == 0:
                 break
             plan = plans.get(length)
-            if not isinstance(plan, _Plan) or not _fits(plan, rows[0]):
-                raw = rows[0].tobytes()
+            if not isinstance(plan, _Plan) or not _fits(plan, rows.row(0)):
+                raw = rows.row(0).tobytes()
                 t = decode_message(msg_type, raw, where)
                 plan = _compile(t, raw, sink.select(t.meta))
                 plans[length] = plan
@@ -433,8 +517,8 @@ def decode_spans(
                 starts, log_t = starts[:0], log_t[:0]
                 break
             ok[0] = True
-            sink(plan.t.meta, _extract(plan, rows[ok]), log_t[ok])
-            starts, log_t, rows = starts[~ok], log_t[~ok], rows[~ok]
+            sink(plan.t.meta, _extract(plan, rows.take(ok)), log_t[ok])
+            starts, log_t, rows = starts[~ok], log_t[~ok], rows.take(~ok)
         for a, lt in zip(starts.tolist(), log_t.tolist(), strict=True):
             t = decode_message(msg_type, buf[a : a + length].tobytes(), where)
             select = sink.select(t.meta)
@@ -761,8 +845,16 @@ def read_columns(
     topics: dict[str, str],
     *,
     keep: dict[str, Callable[[tuple[str, ...]], Selection]] | None = None,
+    workers: int | None = None,
 ) -> dict[str, Columns]:
     """Decode the given topics of a bag column-wise, in one pass over its chunks.
+
+    Chunks are decompressed and decoded in batches (:data:`BATCH_BYTES`). On a large bag
+    (at least :data:`PARALLEL_MIN_BYTES` of wanted chunks) and a machine with several CPUs,
+    worker processes (``fork``) decompress and decode the batches while this process hands
+    their rows, in bag order, to the same collectors as the serial path: the result is
+    identical either way. Without ``fork`` or when a pool cannot be started (or breaks), the
+    remaining batches are read serially.
 
     Parameters
     ----------
@@ -774,6 +866,9 @@ def read_columns(
     keep : dict, optional
         For Float64MultiArray topics: a function of the layout labels returning the slice of
         ``data`` to keep (None keeps all), to bound memory on long recordings.
+    workers : int, optional
+        Worker processes; None picks the CPUs available to this process on a large bag (else
+        serial); 0 or 1 reads serially.
 
     Returns
     -------
@@ -787,7 +882,7 @@ def read_columns(
         On a wrong type, corrupt data, or a structure change (joint names, layout labels).
     """
     present = bag.topics()
-    sinks: dict[str, _JointStateSink | _MultiArraySink | _TrajectorySink | _ClockSink] = {}
+    sinks: dict[str, _AnySink] = {}
     for topic, msg_type in topics.items():
         if topic not in present:
             continue
@@ -802,33 +897,189 @@ def read_columns(
             sinks[topic] = _ClockSink(topic)
         else:
             raise BagError(f"{topic}: no column decoder for {msg_type}")
+    job = _Job(bag, dict(topics), sinks, _units(bag, list(sinks), BATCH_BYTES))
     caches: dict[str, dict[int, object]] = {topic: {} for topic in sinks}
-    for chunk in _batches(bag, sinks, BATCH_BYTES):
-        for topic, spans in chunk.spans.items():
-            sink = sinks[topic]
-            where = f"{chunk.where} {topic}"
-            decode_spans(topics[topic], chunk.buf, spans, where, sink, caches[topic])
-            if isinstance(sink, _TrajectorySink):
-                sink.flush()
+    n_workers = _worker_count(workers, job)
+    done = _run_parallel(job, n_workers) if n_workers > 1 else 0
+    for unit in job.units[done:]:
+        for chunk in _load(bag, unit, list(sinks)):
+            for topic, spans in chunk.spans.items():
+                sink = sinks[topic]
+                where = f"{chunk.where} {topic}"
+                decode_spans(topics[topic], chunk.buf, spans, where, sink, caches[topic])
+                if isinstance(sink, _TrajectorySink):
+                    sink.flush()
     return {topic: sink.finish() for topic, sink in sinks.items()}
 
 
-def _batches(bag: Bag, topics: Iterable[str], max_bytes: int) -> Iterator[ChunkData]:
-    """Consecutive chunks merged into buffers of about ``max_bytes`` (amortises the fixed cost
-    of each decoding pass over many small chunks; memory stays bounded by the batch)."""
-    wanted = list(topics)
+# ----------------------------------------------------------------------------------------------
+# Batches of chunks, serial and parallel reading
+# ----------------------------------------------------------------------------------------------
+
+_AnySink = _JointStateSink | _MultiArraySink | _TrajectorySink | _ClockSink
+PARALLEL_MIN_BYTES = 48 << 20
+"""Bags with fewer decompressed bytes of wanted chunks are read serially [bytes]."""
+_AHEAD = 3
+"""Batches in flight per worker (bounds the memory of the parallel path)."""
+
+Unit = tuple[int, tuple[int, ...] | None, int]
+"""(file number, chunk numbers or None for the file's messages outside chunks, bytes)."""
+Calls = list[list[tuple[str, list[tuple[Meta, Arrays, NDArray[np.int64]]]]]]
+"""What a worker decoded from one unit: per chunk batch, per topic, the sink calls."""
+
+
+@dataclass
+class _Job:
+    bag: Bag
+    topics: dict[str, str]
+    sinks: dict[str, _AnySink]
+    units: list[Unit]
+
+
+def _units(bag: Bag, wanted: list[str], max_bytes: int) -> list[Unit]:
+    """Consecutive chunks of each file grouped into batches of about ``max_bytes`` (amortises
+    the fixed cost of each decoding pass over many small chunks), then the file's unchunked
+    messages. The same units, in the same order, on the serial and the parallel path."""
+    units: list[Unit] = []
     if not wanted:
+        return units
+    for fn in range(bag.file_count):
+        group: list[int] = []
+        size = 0
+        for _fn, k, usize in bag.chunk_list(wanted, fn):
+            group.append(k)
+            size += usize
+            if size >= max_bytes:
+                units.append((fn, tuple(group), size))
+                group, size = [], 0
+        if group:
+            units.append((fn, tuple(group), size))
+        units.append((fn, None, 0))
+    return units
+
+
+def _load(bag: Bag, unit: Unit, wanted: list[str]) -> Iterator[ChunkData]:
+    fn, chunk_nos, _size = unit
+    if chunk_nos is None:
+        yield from bag.unchunked(fn, wanted)
         return
-    batch: list[ChunkData] = []
-    size = 0
-    for chunk in bag.chunks(wanted):
-        batch.append(chunk)
-        size += chunk.buf.size
-        if size >= max_bytes:
-            yield _merge_chunks(batch)
-            batch, size = [], 0
-    if batch:
-        yield _merge_chunks(batch)
+    yield _merge_chunks([bag.read_chunk(fn, k, wanted) for k in chunk_nos])
+
+
+def _worker_count(workers: int | None, job: _Job) -> int:
+    if workers is not None:
+        n = workers
+    elif sum(u[2] for u in job.units) < PARALLEL_MIN_BYTES:
+        return 0
+    else:
+        try:
+            n = len(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            n = os.cpu_count() or 1
+    if n < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return 0
+    return min(n, sum(1 for u in job.units if u[1] is not None))
+
+
+class _Recorder:
+    """A sink stand-in in a worker: keeps the calls (the real sink only chooses fields)."""
+
+    def __init__(self, sink: _AnySink) -> None:
+        self.sink = sink
+        self.calls: list[tuple[Meta, Arrays, NDArray[np.int64]]] = []
+
+    def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
+        """The real sink's choice of float fields."""
+        return self.sink.select(meta)
+
+    def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        self.calls.append((meta, arrays, log_time))
+
+
+_JOB: _Job | None = None
+"""The job of the running pool, inherited by its forked workers."""
+_WORKER: dict[str, object] = {}
+
+
+def _work(i: int) -> Calls | None:
+    """Worker: decode unit ``i`` of the inherited job; None when a chunk had to be walked
+    (it may declare channels: the parent then reads on serially from this unit)."""
+    job = _JOB
+    assert job is not None
+    if _WORKER.get("pid") != os.getpid():
+        job.bag.reopen()
+        _WORKER.clear()
+        _WORKER.update(pid=os.getpid(), caches={topic: {} for topic in job.sinks})
+    caches = _WORKER["caches"]
+    assert isinstance(caches, dict)
+    out: Calls = []
+    for chunk in _load(job.bag, job.units[i], list(job.sinks)):
+        if chunk.walked:
+            return None
+        per = []
+        for topic, spans in chunk.spans.items():
+            rec = _Recorder(job.sinks[topic])
+            where = f"{chunk.where} {topic}"
+            decode_spans(job.topics[topic], chunk.buf, spans, where, rec, caches[topic])
+            per.append((topic, rec.calls))
+        out.append(per)
+    return out
+
+
+def _replay(job: _Job, calls: Calls) -> None:
+    for per in calls:
+        for topic, rows in per:
+            sink = job.sinks[topic]
+            for meta, arrays, log_time in rows:
+                sink(meta, arrays, log_time)
+            if isinstance(sink, _TrajectorySink):
+                sink.flush()
+
+
+def _run_parallel(job: _Job, n_workers: int) -> int:
+    """Read the job's units with ``n_workers`` forked workers; the number of units done (the
+    caller reads the rest serially: all of them when no pool could be started)."""
+    global _JOB
+    _JOB = job
+    try:
+        pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("fork"))
+    except (OSError, ValueError, ImportError, NotImplementedError):
+        _JOB = None
+        return 0
+    pending: dict[int, Future[Calls | None]] = {}
+    todo = iter([i for i, u in enumerate(job.units) if u[1] is not None])
+    try:
+        for i, unit in enumerate(job.units):
+            try:
+                while len(pending) < _AHEAD * n_workers:
+                    k = next(todo, None)
+                    if k is None:
+                        break
+                    pending[k] = pool.submit(_work, k)
+                if unit[1] is None:  # messages outside chunks: read here, in order
+                    for chunk in _load(job.bag, unit, list(job.sinks)):
+                        _replay_chunk(job, chunk)
+                    continue
+                calls = pending.pop(i).result()
+            except (BrokenProcessPool, OSError):
+                return i
+            if calls is None:
+                return i
+            _replay(job, calls)
+        return len(job.units)
+    finally:
+        for fut in pending.values():
+            fut.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+        _JOB = None
+
+
+def _replay_chunk(job: _Job, chunk: ChunkData) -> None:
+    for topic, spans in chunk.spans.items():
+        sink = job.sinks[topic]
+        decode_spans(job.topics[topic], chunk.buf, spans, f"{chunk.where} {topic}", sink, {})
+        if isinstance(sink, _TrajectorySink):
+            sink.flush()
 
 
 def _merge_chunks(batch: list[ChunkData]) -> ChunkData:
@@ -847,4 +1098,5 @@ def _merge_chunks(batch: list[ChunkData]) -> ChunkData:
             np.concatenate([s.publish_time for s, _b in parts]),
         )
     where = batch[0].where if batch[0].where == batch[-1].where else f"{batch[0].where}.."
-    return ChunkData(np.concatenate([c.buf for c in batch]), spans, where)
+    walked = any(c.walked for c in batch)
+    return ChunkData(np.concatenate([c.buf for c in batch]), spans, where, walked)

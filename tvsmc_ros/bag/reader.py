@@ -107,11 +107,16 @@ class MessageSpans:
 
 @dataclass(frozen=True)
 class ChunkData:
-    """A decompressed chunk: its bytes and, per wanted topic, the spans of its messages."""
+    """A decompressed chunk: its bytes and, per wanted topic, the spans of its messages.
+
+    ``walked`` is True when the spans came from walking the chunk's records (no usable message
+    index): the walk may declare schemas and channels, which changes later chunks' reading.
+    """
 
     buf: NDArray[np.uint8]
     spans: dict[str, MessageSpans]
     where: str
+    walked: bool = False
 
 
 @dataclass
@@ -409,10 +414,11 @@ def row_view(buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int) -> 
     return view[starts]
 
 
-def _column(rows: NDArray[np.uint8], offset: int, code: str) -> NDArray[np.int64]:
-    """Integer column of dtype ``code`` at byte ``offset`` of every row, as int64."""
-    width = np.dtype(code).itemsize
-    return rows[:, offset : offset + width].copy().view(code)[:, 0].astype(np.int64)
+def _typed(buf: NDArray[np.uint8], code: str) -> NDArray:
+    """Zero-copy view of dtype ``code`` at every byte offset of ``buf`` (unaligned, stride 1)."""
+    dt = np.dtype(code)
+    n = max(buf.size - dt.itemsize + 1, 0)
+    return np.ndarray((n,), dtype=dt, buffer=buf, offset=0, strides=(1,))
 
 
 def _sorted(s: MessageSpans) -> MessageSpans:
@@ -531,17 +537,17 @@ class Bag:
 
     def _chunk_spans(
         self, mf: _McapFile, ref: _ChunkRef, topics: frozenset[str] | None
-    ) -> tuple[NDArray[np.uint8], dict[int, MessageSpans]]:
+    ) -> tuple[NDArray[np.uint8], dict[int, MessageSpans], bool]:
         raw = mf.decompress(ref)
         buf = np.frombuffer(raw, dtype=np.uint8)
         where = f"{mf.name}: chunk at byte {ref.offset}"
         if ref.index and all(c in mf.channels for c in ref.index):
             spans = self._spans_from_index(mf, ref, buf, _wanted_ids(mf, topics), where)
             if spans is not None:
-                return buf, spans
+                return buf, spans, False
         spans = self._spans_by_walk(mf, raw, where)
         wanted = _wanted_ids(mf, topics)
-        return buf, {cid: s for cid, s in spans.items() if cid in wanted}
+        return buf, {cid: s for cid, s in spans.items() if cid in wanted}, True
 
     def _spans_from_index(
         self,
@@ -566,18 +572,18 @@ class Bag:
                 continue
             if off.min() < 0 or off.max() + 9 + _MSG_HEADER > buf.size:
                 return None
-            head = row_view(buf, off, 9 + _MSG_HEADER)
-            rec_len = _column(head, 1, "<u8")
-            if not np.all(head[:, 0] == _OP_MESSAGE) or np.any(rec_len < _MSG_HEADER):
+            # one gather per header field, straight from typed views of the chunk
+            rec_len = _typed(buf, "<u8")[off + 1].astype(np.int64)
+            if not np.all(buf[off] == _OP_MESSAGE) or np.any(rec_len < _MSG_HEADER):
                 return None
-            if np.any(off + 9 + rec_len > buf.size) or np.any(_column(head, 9, "<u2") != cid):
+            if np.any(off + 9 + rec_len > buf.size) or np.any(_typed(buf, "<u2")[off + 9] != cid):
                 return None
-            log_t = _column(head, 15, "<u8")
+            log_t = _typed(buf, "<u8")[off + 15].astype(np.int64)
             spans = MessageSpans(
                 start=off + 9 + _MSG_HEADER,
                 length=rec_len - _MSG_HEADER,
                 log_time=log_t,
-                publish_time=_column(head, 23, "<u8"),
+                publish_time=_typed(buf, "<u8")[off + 23].astype(np.int64),
             )
             out[cid] = spans if np.all(np.diff(log_t) >= 0) else _sorted(spans)
         return out
@@ -626,7 +632,8 @@ class Bag:
 
         Chunks whose message indexes show none of the wanted topics are not decompressed.
         Within a chunk each topic's spans are in log-time order; across chunks the order is the
-        file's (a recorder writes chunks in time order).
+        file's (a recorder writes chunks in time order). Each file's messages outside chunks
+        follow its chunks, in batches.
 
         Parameters
         ----------
@@ -638,22 +645,79 @@ class Bag:
         ChunkData
         """
         wanted_topics = None if topics is None else frozenset(topics)
-        for mf in self._files:
-            refs = []
-            for ref in mf.chunks:
-                wanted = _wanted_ids(mf, wanted_topics)
+        for file_no in range(len(self._files)):
+            for _file_no, chunk_no, _size in self.chunk_list(wanted_topics, file_no):
+                yield self.read_chunk(file_no, chunk_no, wanted_topics)
+            yield from self.unchunked(file_no, wanted_topics)
+
+    @property
+    def file_count(self) -> int:
+        """Number of MCAP files of the bag."""
+        return len(self._files)
+
+    def chunk_list(
+        self, topics: Iterable[str] | None = None, file_no: int | None = None
+    ) -> list[tuple[int, int, int]]:
+        """The chunks :meth:`chunks` reads, in its order, without decompressing any.
+
+        Parameters
+        ----------
+        topics : iterable of str, optional
+            Topics wanted; all when None.
+        file_no : int, optional
+            Only this file (index in the bag's file order); all files when None.
+
+        Returns
+        -------
+        list of (int, int, int)
+            (file number, chunk number in the file, uncompressed size [bytes]) per chunk.
+        """
+        wanted_topics = None if topics is None else frozenset(topics)
+        numbers = range(len(self._files)) if file_no is None else [file_no]
+        out = []
+        for fn in numbers:
+            mf = self._files[fn]
+            wanted = _wanted_ids(mf, wanted_topics)
+            for k, ref in enumerate(mf.chunks):
                 known = ref.index and all(c in mf.channels for c in ref.index)
                 if not (known and not wanted.intersection(ref.index)):
-                    refs.append(ref)
-            for ref in refs:
-                yield self._chunk_data(mf, ref, wanted_topics)
-            yield from self._unchunked_batches(mf, wanted_topics)
+                    out.append((fn, k, ref.uncompressed_size))
+        return out
+
+    def read_chunk(
+        self, file_no: int, chunk_no: int, topics: Iterable[str] | None = None
+    ) -> ChunkData:
+        """One chunk of :meth:`chunk_list`, decompressed, with the wanted topics' spans.
+
+        Raises
+        ------
+        BagError
+            On corrupt data.
+        """
+        mf = self._files[file_no]
+        wanted_topics = None if topics is None else frozenset(topics)
+        return self._chunk_data(mf, mf.chunks[chunk_no], wanted_topics)
+
+    def unchunked(self, file_no: int, topics: Iterable[str] | None = None) -> Iterator[ChunkData]:
+        """The messages of a file that lie outside chunks, in batches (as :meth:`chunks`)."""
+        wanted_topics = None if topics is None else frozenset(topics)
+        yield from self._unchunked_batches(self._files[file_no], wanted_topics)
+
+    def reopen(self) -> None:
+        """Give this object its own file handles (call in a forked child process: the handles
+        inherited from the parent share their file position with it)."""
+        for mf in self._files:
+            try:
+                mf.fh = mf.path.open("rb")
+            except OSError as exc:
+                raise BagError(f"{mf.path}: cannot open ({exc.strerror or exc})") from exc
 
     def _chunk_data(
         self, mf: _McapFile, ref: _ChunkRef, topics: frozenset[str] | None
     ) -> ChunkData:
-        buf, spans = self._chunk_spans(mf, ref, topics)
-        return ChunkData(buf, {mf.channels[c].topic: s for c, s in spans.items()}, mf.name)
+        buf, spans, walked = self._chunk_spans(mf, ref, topics)
+        topic_spans = {mf.channels[c].topic: s for c, s in spans.items()}
+        return ChunkData(buf, topic_spans, mf.name, walked)
 
     def _unchunked_batches(
         self, mf: _McapFile, topics: frozenset[str] | None
@@ -724,7 +788,7 @@ class Bag:
             while k < len(refs) and (not heap or mf.chunks[refs[k]].start_time <= heap[0][0]):
                 ref = mf.chunks[refs[k]]
                 k += 1
-                buf, spans = self._chunk_spans(mf, ref, topics)
+                buf, spans, _walked = self._chunk_spans(mf, ref, topics)
                 raw = buf.tobytes()
                 for cid, s in spans.items():
                     topic = mf.channels[cid].topic

@@ -12,15 +12,20 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+import yaml
 from builtin_interfaces.msg import Time
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
 
 __all__ = [
     "CLOCK_QOS",
+    "STARTUP_ERRORS",
     "LATEST_QOS",
     "EXECUTORS",
     "REFERENCE_QOS",
@@ -28,9 +33,11 @@ __all__ = [
     "format_stamp_label",
     "make_executor",
     "ns_to_time",
+    "params_file_problem",
     "parse_stamp_label",
     "run_node",
     "spin_loop",
+    "startup_failure",
     "time_to_ns",
 ]
 
@@ -115,6 +122,45 @@ def spin_loop(
         pass
     finally:
         executor.remove_node(node)
+
+
+#: Errors that mean "this node cannot start with these parameters": reported in one line.
+STARTUP_ERRORS: tuple[type[BaseException], ...] = (
+    ConfigError,
+    ParameterException,
+    RCLError,
+    ValueError,
+    TypeError,
+)
+
+
+def startup_failure(name: str, exc: BaseException) -> int:
+    """Print one line ``<name>: cannot start: <reason>`` on stderr; the exit code (2)."""
+    reason = " ".join(str(exc).split()) or type(exc).__name__
+    print(f"{name}: cannot start: {reason}", file=sys.stderr, flush=True)
+    return 2
+
+
+def params_file_problem(argv: Sequence[str]) -> str | None:
+    """Why a ``--params-file`` of ``argv`` cannot be loaded (missing, not YAML, not a mapping),
+    or None. Checked before ``rclpy.init`` so the failure is one line, not rcl's log + trace."""
+    args = list(argv)
+    for i, arg in enumerate(args):
+        if arg != "--params-file":
+            continue
+        if i + 1 >= len(args):
+            return "--params-file needs a path"
+        path = args[i + 1]
+        try:
+            with open(path, encoding="utf-8") as fh:
+                data = yaml.safe_load(fh)
+        except OSError as exc:
+            return f"params file {path}: {exc.strerror or exc}"
+        except yaml.YAMLError as exc:
+            return f"params file {path} is not valid YAML: {' '.join(str(exc).split())}"
+        if not isinstance(data, dict):
+            return f"params file {path} is not a mapping of node names to ros__parameters"
+    return None
 
 
 # --- Recorder engineer's section ------------------------------------------------------------

@@ -6,8 +6,9 @@ Subscribes ``/joint_states`` and ``/reference``; publishes the saturated command
 services.
 
 Per state sample
-    1. validate the JointState (names, lengths, finite values); a malformed or (realtime)
-       stale one is counted in ``rejected_inputs`` and never answered;
+    1. validate the JointState (names, lengths, finite values); a malformed, (realtime)
+       stale or older-than-answered one is counted in ``rejected_inputs`` and never answered
+       (a stamp back to 0 is a restarted plant: the law is reset and re-arms);
     2. a stamp equal to the last answered one gets the cached command (no recompute: the
        adaptive state must not advance twice);
     3. look the reference up at the stamp (:mod:`tvsmc_ros.nodes.reference_lookup`): exact grid
@@ -43,6 +44,8 @@ error against a bare 1 kHz rclpy timer (the timer-driven alternative itself was 
 measured). The state subscription keeps only the newest sample, so after a stall the backlog
 is skipped instead of answered late. When ``/reference`` goes stale the law tracks a hold of
 the position measured at that moment (``safe_hold`` = 1) until a fresh window re-arms it.
+After a gap longer than ``state_timeout`` between answered states (a stall: the plant held a
+stale command or zero torque meanwhile) the manoeuvre is re-armed from the current state.
 """
 
 from __future__ import annotations
@@ -66,7 +69,16 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
-from tvsmc_ros.nodes.common import LATEST_QOS, REFERENCE_QOS, STREAM_QOS, make_executor, spin_loop
+from tvsmc_ros.nodes.common import (
+    LATEST_QOS,
+    REFERENCE_QOS,
+    STARTUP_ERRORS,
+    STREAM_QOS,
+    make_executor,
+    params_file_problem,
+    spin_loop,
+    startup_failure,
+)
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
     MessageError,
@@ -286,6 +298,14 @@ class ControllerNode(Node):
         if self._last is not None and state.t_ns == self._last[0]:
             self._cmd_pub.publish(self._last[1])  # duplicate: cached answer, no recompute
             return
+        if self._last is not None and state.t_ns < self._last[0]:
+            if state.t_ns != 0:
+                self._reject(f"state stamp {state.t_ns} ns is older than the last answered")
+                return
+            self.get_logger().info("state stamp back to 0: plant restarted, re-arming")
+            self.ctrl.reset()
+            self._last = None
+            self._epoch_ns = None
         realtime = self.time_mode == "realtime"
         if realtime:
             age = self.get_clock().now().nanoseconds - state.t_ns
@@ -294,6 +314,13 @@ class ControllerNode(Node):
                 return
             if self._epoch_ns is None:
                 self._epoch_ns = state.t_ns
+            if self._last is not None and state.t_ns - self._last[0] > self.state_timeout * 1e9:
+                gap = (state.t_ns - self._last[0]) / 1e6
+                self.get_logger().warning(
+                    f"{gap:.1f} ms without an answered state: re-arming",
+                    throttle_duration_sec=_WARN_PERIOD,
+                )
+                self._rearm = True  # the prescribed-time manoeuvre restarts from here
         ref = self._reference(state.q, state.t_ns, realtime)
         if ref is None:
             return
@@ -362,17 +389,22 @@ class ControllerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the ``controller`` executable (ros2/demos style; 0 on SIGINT)."""
-    rclpy.init(args=list(args) if args is not None else None)
     node: ControllerNode | None = None
     code = 0
+    problem = params_file_problem(sys.argv if args is None else args)
+    if problem is not None:
+        print(f"controller: cannot start: {problem}", file=sys.stderr, flush=True)
+        return 2
     try:
+        rclpy.init(args=list(args) if args is not None else None)
         node = ControllerNode()
         spin_loop(node, make_executor(), timeout=0.05)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
-    except ConfigError as exc:
-        print(f"controller: {exc}", file=sys.stderr, flush=True)
-        code = 2
+    except STARTUP_ERRORS as exc:
+        if node is not None:  # the node was running: not a startup problem
+            raise
+        code = startup_failure("controller", exc)
     finally:
         if node is not None:
             node.destroy_node()

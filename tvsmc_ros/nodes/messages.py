@@ -37,6 +37,13 @@ class MessageError(ValueError):
     """A received message is malformed (the reason is the message text)."""
 
 
+def _permutation(got: Sequence[str], want: Sequence[str]) -> list[int]:
+    """Indices that reorder ``got`` into ``want``; MessageError unless a permutation."""
+    if len(got) != len(want) or len(set(got)) != len(got) or set(got) != set(want):
+        raise MessageError(f"joint names {list(got)} differ from {list(want)}")
+    return [list(got).index(name) for name in want]
+
+
 def _doubles(values: FloatArray | Sequence[float]) -> array:
     """An ``array('d')``: the fastest value rclpy accepts for a float64 sequence field."""
     return array("d", np.asarray(values, dtype=np.float64).tobytes())
@@ -241,8 +248,9 @@ class ReferenceWindow:
             (sec, nsec), got, q, dq, ddq, offsets = cdr.decode_trajectory_arrays(data, len(names))
         except (cdr.CdrError, UnicodeDecodeError) as exc:
             raise MessageError(f"malformed reference: {exc}") from None
-        if got != list(names):
-            raise MessageError(f"reference joints {got} differ from {list(names)}")
+        if got != list(names):  # another joint order: reorder the columns by name
+            idx = _permutation(got, names)
+            q, dq, ddq = q[:, idx], dq[:, idx], ddq[:, idx]
         if q.shape[0] == 0:
             raise MessageError("reference window has no points")
         if not (np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(ddq).all()):
@@ -297,10 +305,14 @@ class StateCodec:
                 sec, nsec, q, dq, effort = fast
             else:
                 (sec, nsec), names, q, dq, effort = cdr.decode_joint_state(data)
-                if names != self.names:
-                    raise MessageError(f"joint names {names} differ from {self.names}")
                 if effort.size == 0:
-                    effort = np.zeros(n)
+                    effort = np.zeros(len(names))
+                if names != self.names:  # another joint order: reorder by name
+                    idx = _permutation(names, self.names)
+                    m = len(names)
+                    if not (q.size == dq.size == effort.size == m):
+                        raise MessageError(f"JointState arrays do not match its {m} names")
+                    q, dq, effort = q[idx], dq[idx], effort[idx]
         except (cdr.CdrError, UnicodeDecodeError) as exc:
             raise MessageError(f"malformed JointState: {exc}") from None
         return StateSample(

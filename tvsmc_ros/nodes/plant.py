@@ -51,7 +51,16 @@ from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import to_ns
-from tvsmc_ros.nodes.common import CLOCK_QOS, LATEST_QOS, STREAM_QOS, make_executor, spin_loop
+from tvsmc_ros.nodes.common import (
+    CLOCK_QOS,
+    LATEST_QOS,
+    STARTUP_ERRORS,
+    STREAM_QOS,
+    make_executor,
+    params_file_problem,
+    spin_loop,
+    startup_failure,
+)
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare
 
@@ -99,6 +108,7 @@ class PlantNode(Node):
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._start_requested = False
+        self._published_ns = -1  # realtime: stamp of the newest published sample [ns]
         self.create_service(Trigger, "~/start", self._on_start)
         self._warm_up()
         self.get_logger().info(
@@ -248,6 +258,11 @@ class PlantNode(Node):
             self._refuse(str(exc))
             return
         if not self.lockstep:
+            if t_ns > self._published_ns:
+                self._refuse(
+                    f"stamp {t_ns} ns answers no published sample (latest {self._published_ns} ns)"
+                )
+                return
             with self._lock:
                 if self._held is None or t_ns >= self._held[0]:
                     self._held = (t_ns, tau)
@@ -321,6 +336,7 @@ class PlantNode(Node):
             self.done = True
 
     def _publish_realtime(self, t_ns: int) -> None:
+        self._published_ns = t_ns
         self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
 
     def stop(self) -> None:
@@ -332,10 +348,14 @@ class PlantNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the ``plant`` executable (ros2/demos style; 0 on SIGINT)."""
-    rclpy.init(args=list(args) if args is not None else None)
     node: PlantNode | None = None
     code = 0
+    problem = params_file_problem(sys.argv if args is None else args)
+    if problem is not None:
+        print(f"plant: cannot start: {problem}", file=sys.stderr, flush=True)
+        return 2
     try:
+        rclpy.init(args=list(args) if args is not None else None)
         node = PlantNode()
         plant = node
         spin_loop(
@@ -350,9 +370,10 @@ def main(args: Sequence[str] | None = None) -> int:
             spin_loop(plant, make_executor(), done=lambda: time.monotonic() > linger)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
-    except ConfigError as exc:
-        print(f"plant: {exc}", file=sys.stderr, flush=True)
-        code = 2
+    except STARTUP_ERRORS as exc:
+        if node is not None:  # the node was running: not a startup problem
+            raise
+        code = startup_failure("plant", exc)
     finally:
         if node is not None:
             node.stop()

@@ -38,8 +38,11 @@ from tvsmc_ros.core.trajectories import PROFILES, make_reference
 from tvsmc_ros.nodes.common import (
     CLOCK_QOS,
     REFERENCE_QOS,
+    STARTUP_ERRORS,
     make_executor,
+    params_file_problem,
     spin_loop,
+    startup_failure,
     time_to_ns,
 )
 from tvsmc_ros.nodes.messages import reference_bytes
@@ -150,17 +153,22 @@ class TrajectoryNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the ``trajectory`` executable (ros2/demos style; 0 on SIGINT)."""
-    rclpy.init(args=list(args) if args is not None else None)
     node: TrajectoryNode | None = None
     code = 0
+    problem = params_file_problem(sys.argv if args is None else args)
+    if problem is not None:
+        print(f"trajectory: cannot start: {problem}", file=sys.stderr, flush=True)
+        return 2
     try:
+        rclpy.init(args=list(args) if args is not None else None)
         node = TrajectoryNode()
         spin_loop(node, make_executor(), timeout=0.05)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
-    except ConfigError as exc:
-        print(f"trajectory: {exc}", file=sys.stderr, flush=True)
-        code = 2
+    except STARTUP_ERRORS as exc:
+        if node is not None:  # the node was running: not a startup problem
+            raise
+        code = startup_failure("trajectory", exc)
     finally:
         if node is not None:
             node.destroy_node()
