@@ -8,6 +8,7 @@ touch DDS.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -87,7 +88,8 @@ def sentinel_dir(path: Path) -> dict[str, bytes]:
 
 def cmdline(pid: int) -> str:
     try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+        return raw.replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return ""
 
@@ -115,10 +117,8 @@ def pids_with(marker: str) -> list[int]:
 def kill_pids(pids: Iterable[int]) -> None:
     """SIGKILL the given pids (processes this test started, directly or through tvsmc run)."""
     for pid in pids:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def wait_gone(marker: str, timeout: float) -> list[int]:

@@ -38,7 +38,8 @@ BOUNDED = [f for f in SATURATION_FORMS if f != "none"]
 def _check(res: SimResult, tau_max: float, bounded: bool, effort_limit: float) -> None:
     for name in ("q", "dq", "e1", "e2", "s", "z", "tau_unsat", "tau_cmd", "tau_applied"):
         arr = getattr(res, name)
-        assert np.isfinite(arr).all(), f"{name} not finite at step {np.argwhere(~np.isfinite(arr))[:1]}"
+        bad = np.argwhere(~np.isfinite(arr))[:1]
+        assert np.isfinite(arr).all(), f"{name} not finite at step {bad}"
     for name, arr in res.scalars.items():
         assert np.isfinite(arr).all(), f"{name} not finite"
     if bounded:
@@ -147,7 +148,8 @@ def test_controller_node_under_stress(ros_env, tmp_path: Path, case: str) -> Non
     try:
         probe.spin_for(1.0)
         procs["plant"] = start("plant", params, ros_env, tmp_path / "logs")
-        assert probe.spin_until(lambda: procs["plant"].poll() is not None, 60.0), "plant never ended"
+        ended = probe.spin_until(lambda: procs["plant"].poll() is not None, 60.0)
+        assert ended, "plant never ended"
         probe.spin_for(0.3)
     finally:
         codes = {n: stop_proc(p) for n, p in procs.items()}

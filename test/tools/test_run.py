@@ -108,8 +108,9 @@ def test_ctrl_c_stops_every_child_and_finishes_the_bag(tmp_path: Path, ros_env: 
     deadline = time.monotonic() + 90
     mcap = out / "bag"
     while time.monotonic() < deadline:
-        if list(mcap.glob("*.mcap")) and (out / "logs" / "plant.log").exists() and \
-                "started" in (out / "logs" / "plant.log").read_text(errors="replace"):
+        plant_log = out / "logs" / "plant.log"
+        if list(mcap.glob("*.mcap")) and plant_log.exists() and \
+                "step 0" in plant_log.read_text(errors="replace"):
             break
         time.sleep(0.5)
     time.sleep(2.0)

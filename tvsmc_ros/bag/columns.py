@@ -59,6 +59,8 @@ BATCH_BYTES = 1 << 20
 evenly spaced messages are read through zero-copy strided views."""
 
 Meta = tuple[object, ...]
+Item = tuple[object, ...]
+"""Rows prepared by a collector from one decoded layout, to be checked and kept by ``add``."""
 Arrays = dict[str, NDArray]
 Selection = slice | NDArray[np.intp] | None
 """Columns of Float64MultiArray ``data`` to keep: a slice, an index array, or None for all."""
@@ -601,22 +603,36 @@ class _JointStateSink:
         return None
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        self.add(self.prepare(meta, arrays, log_time))
+
+    def prepare(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> Item:
+        """The rows to add (no state used: runs in a worker process on the parallel path)."""
         names, counts = meta
         assert isinstance(names, tuple) and isinstance(counts, tuple)
-        if self.names is None:
-            self.names = names
-        elif names != self.names:
-            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
         n, rows = len(names), log_time.size
-        out = {}
+        out: Arrays = {}
         for f, c in zip(("position", "velocity", "effort"), counts, strict=True):
             if c == n:
                 out[f] = arrays[f]
             elif c == 0:
                 out[f] = np.full((rows, n), np.nan)
             else:
-                raise BagError(f"{self.topic}: {f} has {c} entries for {n} joints")
-        self.rows.add(stamp=_stamp_ns(arrays), log=log_time, **out)
+                return (names, f"{self.topic}: {f} has {c} entries for {n} joints", {})
+        out["stamp"] = _stamp_ns(arrays)
+        out["log"] = log_time
+        return (names, None, out)
+
+    def add(self, item: Item) -> None:
+        """Check the structure against the earlier rows and keep the rows."""
+        names, error, out = item
+        assert isinstance(names, tuple) and isinstance(out, dict)
+        if self.names is None:
+            self.names = names
+        elif names != self.names:
+            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        if error is not None:
+            raise BagError(str(error))
+        self.rows.add(**out)
 
     def finish(self) -> JointStateColumns:
         n = len(self.names or ())
@@ -668,11 +684,27 @@ class _MultiArraySink:
         return None if sel is None else {"data": np.arange(n_data)[sel]}
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        self.add(self.prepare(meta, arrays, log_time))
+
+    def prepare(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> Item:
+        """The rows to add (no state used: runs in a worker process on the parallel path)."""
         dims, n_data = meta
         assert isinstance(dims, tuple)
         labels = tuple(d[0] for d in dims if not d[3])
         sizes = tuple(d[1] for d in dims if not d[3])
         stamp_i = next((i for i, d in enumerate(dims) if d[3]), None)
+        if stamp_i is None:
+            stamp = log_time
+        else:
+            stamp = arrays[f"label{stamp_i}.sec"] * NS + arrays[f"label{stamp_i}.nsec"]
+        return (labels, sizes, n_data, stamp, log_time, arrays["data"])
+
+    def add(self, item: Item) -> None:
+        """Check the layout against the earlier rows and keep the rows."""
+        labels, sizes, n_data, stamp, log_time, data = item
+        assert isinstance(stamp, np.ndarray) and isinstance(data, np.ndarray)
+        assert isinstance(labels, tuple) and isinstance(sizes, tuple)
+        assert isinstance(log_time, np.ndarray)
         if self.layout is None:
             self.layout = (labels, sizes)
             self.n_data = n_data
@@ -680,11 +712,7 @@ class _MultiArraySink:
             raise BagError(f"{self.topic}: layout changed from {self.layout[0]} to {labels}")
         elif n_data != self.n_data:
             raise BagError(f"{self.topic}: data length changed from {self.n_data} to {n_data}")
-        if stamp_i is None:
-            stamp = log_time
-        else:
-            stamp = arrays[f"label{stamp_i}.sec"] * NS + arrays[f"label{stamp_i}.nsec"]
-        self.rows.add(stamp=stamp, log=log_time, data=arrays["data"])
+        self.rows.add(stamp=stamp, log=log_time, data=data)
 
     def finish(self) -> MultiArrayColumns:
         labels, sizes = self.layout or ((), ())
@@ -738,12 +766,12 @@ class _TrajectorySink:
         return None
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
+        self.add(self.prepare(meta, arrays, log_time))
+
+    def prepare(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> Item:
+        """The window rows to add (no state used: runs in a worker on the parallel path)."""
         names, shape = meta
         assert isinstance(names, tuple) and isinstance(shape, tuple)
-        if self.names is None:
-            self.names = names
-        elif names != self.names:
-            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
         n, rows, m = len(names), log_time.size, len(shape)
         head = _stamp_ns(arrays)
         fields = []
@@ -753,12 +781,24 @@ class _TrajectorySink:
                 if counts[k] == n:
                     block[:, i, :] = arrays[f"{i}.{f}"]
                 elif counts[k] != 0:
-                    raise BagError(f"{self.topic}: point {i} {f} has {counts[k]} entries")
+                    return (names, f"{self.topic}: point {i} {f} has {counts[k]} entries", ())
             fields.append(block)
         tfs = np.zeros((rows, m), dtype=np.int64)
         for i in range(m):
             tfs[:, i] = _stamp_ns(arrays, f"{i}.tfs")
-        self.pending.append((head, log_time, head[:, None] + tfs, *fields))
+        return (names, None, (head, log_time, head[:, None] + tfs, *fields))
+
+    def add(self, item: Item) -> None:
+        """Check the joint names against the earlier windows and keep the window rows."""
+        names, error, window = item
+        assert isinstance(names, tuple) and isinstance(window, tuple)
+        if self.names is None:
+            self.names = names
+        elif names != self.names:
+            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        if error is not None:
+            raise BagError(str(error))
+        self.pending.append(window)
 
     def flush(self, final: bool = False) -> None:
         """Trim the windows collected so far; the latest one waits for its successor."""
@@ -828,7 +868,17 @@ class _ClockSink:
         return None
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
-        self.rows.add(stamp=_stamp_ns(arrays), log=log_time)
+        self.add(self.prepare(meta, arrays, log_time))
+
+    def prepare(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> Item:
+        """The rows to add."""
+        return (_stamp_ns(arrays), log_time)
+
+    def add(self, item: Item) -> None:
+        """Keep the rows."""
+        stamp, log_time = item
+        assert isinstance(stamp, np.ndarray) and isinstance(log_time, np.ndarray)
+        self.rows.add(stamp=stamp, log=log_time)
 
     def finish(self) -> ClockColumns:
         stamp = self.rows.get("stamp", np.empty(0, np.int64))
@@ -924,8 +974,8 @@ _AHEAD = 3
 
 Unit = tuple[int, tuple[int, ...] | None, int]
 """(file number, chunk numbers or None for the file's messages outside chunks, bytes)."""
-Calls = list[list[tuple[str, list[tuple[Meta, Arrays, NDArray[np.int64]]]]]]
-"""What a worker decoded from one unit: per chunk batch, per topic, the sink calls."""
+Calls = list[list[tuple[str, list[Item]]]]
+"""What a worker decoded from one unit: per chunk batch, per topic, the prepared rows."""
 
 
 @dataclass
@@ -982,18 +1032,18 @@ def _worker_count(workers: int | None, job: _Job) -> int:
 
 
 class _Recorder:
-    """A sink stand-in in a worker: keeps the calls (the real sink only chooses fields)."""
+    """A sink stand-in in a worker: prepares the rows with the real sink, keeps the items."""
 
     def __init__(self, sink: _AnySink) -> None:
         self.sink = sink
-        self.calls: list[tuple[Meta, Arrays, NDArray[np.int64]]] = []
+        self.items: list[Item] = []
 
     def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
         """The real sink's choice of float fields."""
         return self.sink.select(meta)
 
     def __call__(self, meta: Meta, arrays: Arrays, log_time: NDArray[np.int64]) -> None:
-        self.calls.append((meta, arrays, log_time))
+        self.items.append(self.sink.prepare(meta, arrays, log_time))
 
 
 _JOB: _Job | None = None
@@ -1001,9 +1051,11 @@ _JOB: _Job | None = None
 _WORKER: dict[str, object] = {}
 
 
-def _work(i: int) -> Calls | None:
-    """Worker: decode unit ``i`` of the inherited job; None when a chunk had to be walked
-    (it may declare channels: the parent then reads on serially from this unit)."""
+def _work(i: int) -> tuple[Calls, BagError | None] | None:
+    """Worker: decode unit ``i`` of the inherited job into prepared rows per topic, and the
+    error that stopped it (the parent adds the rows, then raises it: the serial order).
+    None when a chunk had to be walked (it may declare channels: the parent then reads on
+    serially from this unit)."""
     job = _JOB
     assert job is not None
     if _WORKER.get("pid") != os.getpid():
@@ -1013,25 +1065,28 @@ def _work(i: int) -> Calls | None:
     caches = _WORKER["caches"]
     assert isinstance(caches, dict)
     out: Calls = []
-    for chunk in _load(job.bag, job.units[i], list(job.sinks)):
-        if chunk.walked:
-            return None
-        per = []
-        for topic, spans in chunk.spans.items():
-            rec = _Recorder(job.sinks[topic])
-            where = f"{chunk.where} {topic}"
-            decode_spans(job.topics[topic], chunk.buf, spans, where, rec, caches[topic])
-            per.append((topic, rec.calls))
-        out.append(per)
-    return out
+    try:
+        for chunk in _load(job.bag, job.units[i], list(job.sinks)):
+            if chunk.walked:
+                return None
+            per: list[tuple[str, list[Item]]] = []
+            out.append(per)
+            for topic, spans in chunk.spans.items():
+                rec = _Recorder(job.sinks[topic])
+                per.append((topic, rec.items))
+                where = f"{chunk.where} {topic}"
+                decode_spans(job.topics[topic], chunk.buf, spans, where, rec, caches[topic])
+    except BagError as exc:
+        return out, exc
+    return out, None
 
 
 def _replay(job: _Job, calls: Calls) -> None:
     for per in calls:
-        for topic, rows in per:
+        for topic, items in per:
             sink = job.sinks[topic]
-            for meta, arrays, log_time in rows:
-                sink(meta, arrays, log_time)
+            for item in items:
+                sink.add(item)
             if isinstance(sink, _TrajectorySink):
                 sink.flush()
 
@@ -1046,7 +1101,7 @@ def _run_parallel(job: _Job, n_workers: int) -> int:
     except (OSError, ValueError, ImportError, NotImplementedError):
         _JOB = None
         return 0
-    pending: dict[int, Future[Calls | None]] = {}
+    pending: dict[int, Future[tuple[Calls, BagError | None] | None]] = {}
     todo = iter([i for i, u in enumerate(job.units) if u[1] is not None])
     try:
         for i, unit in enumerate(job.units):
@@ -1065,7 +1120,9 @@ def _run_parallel(job: _Job, n_workers: int) -> int:
                 return i
             if calls is None:
                 return i
-            _replay(job, calls)
+            _replay(job, calls[0])
+            if calls[1] is not None:
+                raise calls[1]
         return len(job.units)
     finally:
         for fut in pending.values():

@@ -18,7 +18,7 @@ import heapq
 import re
 import struct
 import zlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -421,6 +421,22 @@ def _typed(buf: NDArray[np.uint8], code: str) -> NDArray:
     return np.ndarray((n,), dtype=dt, buffer=buf, offset=0, strides=(1,))
 
 
+def _header_fields(
+    buf: NDArray[np.uint8], off: NDArray[np.int64]
+) -> Callable[[str, int], NDArray]:
+    """``field(code, k)``: the value of dtype ``code`` at byte ``off[i] + k`` of ``buf`` for
+    every i -- a zero-copy strided view when the offsets are evenly spaced (a regular
+    recording), else one gather. The caller checks ``off + k + itemsize <= buf.size``."""
+    n = off.size
+    step = int(off[1] - off[0]) if n > 1 else 0
+    if n > 1 and step > 0 and bool(np.all(np.diff(off) == step)):
+        first = int(off[0])
+        return lambda code, k: np.ndarray(
+            (n,), dtype=code, buffer=buf, offset=first + k, strides=(step,)
+        )
+    return lambda code, k: _typed(buf, code)[off + k]
+
+
 def _sorted(s: MessageSpans) -> MessageSpans:
     order = np.argsort(s.log_time, kind="stable")
     return MessageSpans(s.start[order], s.length[order], s.log_time[order], s.publish_time[order])
@@ -572,18 +588,18 @@ class Bag:
                 continue
             if off.min() < 0 or off.max() + 9 + _MSG_HEADER > buf.size:
                 return None
-            # one gather per header field, straight from typed views of the chunk
-            rec_len = _typed(buf, "<u8")[off + 1].astype(np.int64)
-            if not np.all(buf[off] == _OP_MESSAGE) or np.any(rec_len < _MSG_HEADER):
+            field = _header_fields(buf, off)
+            rec_len = field("<u8", 1).astype(np.int64)
+            if not np.all(field("u1", 0) == _OP_MESSAGE) or np.any(rec_len < _MSG_HEADER):
                 return None
-            if np.any(off + 9 + rec_len > buf.size) or np.any(_typed(buf, "<u2")[off + 9] != cid):
+            if np.any(off + 9 + rec_len > buf.size) or np.any(field("<u2", 9) != cid):
                 return None
-            log_t = _typed(buf, "<u8")[off + 15].astype(np.int64)
+            log_t = field("<u8", 15).astype(np.int64)
             spans = MessageSpans(
                 start=off + 9 + _MSG_HEADER,
                 length=rec_len - _MSG_HEADER,
                 log_time=log_t,
-                publish_time=_typed(buf, "<u8")[off + 23].astype(np.int64),
+                publish_time=field("<u8", 23).astype(np.int64),
             )
             out[cid] = spans if np.all(np.diff(log_t) >= 0) else _sorted(spans)
         return out

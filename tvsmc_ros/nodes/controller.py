@@ -317,7 +317,7 @@ class ControllerNode(Node):
             if self._last is not None and state.t_ns - self._last[0] > self.state_timeout * 1e9:
                 gap = (state.t_ns - self._last[0]) / 1e6
                 self.get_logger().warning(
-                    f"{gap:.1f} ms without an answered state: re-arming",
+                    f"no fresh joint state for {gap:.1f} ms: re-arming",
                     throttle_duration_sec=_WARN_PERIOD,
                 )
                 self._rearm = True  # the prescribed-time manoeuvre restarts from here
@@ -339,8 +339,7 @@ class ControllerNode(Node):
         self._cmd_pub.publish(cmd)
         self._last = (state.t_ns, cmd)
         self.answered += 1
-        tau_max = float(getattr(self.config, "tau_max", np.inf))
-        saturated = (np.abs(out.tau_unsat) > tau_max) | (np.abs(out.tau_unsat - out.tau_cmd) > 1e-9)
+        saturated = out.saturated  # |tau_unsat| >= tau_max: the demand exceeds the limit
         rows: dict[str, Any] = {
             "e1": out.e1,
             "e2": out.e2,

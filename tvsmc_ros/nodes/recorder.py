@@ -35,6 +35,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -132,8 +133,11 @@ class Recorder(Node):
         self._skipped: set[str] = set()
         self._clock = self.get_clock()
         self._closed = False
-        self.create_timer(discovery, self._discover)
-        self.create_timer(flush, self._writer.flush)
+        # Wall-clock (steady) timers: with use_sim_time the node clock stands still until the
+        # first /clock, and discovery must run before the plant publishes anything.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(discovery, self._discover, clock=steady)
+        self.create_timer(flush, self._writer.flush, clock=steady)
         which = ", ".join(self._include) if self._include else "all topics"
         print(
             f"recorder: recording {which} (excluding {', '.join(self._exclude) or 'none'}) "
