@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import struct
 import subprocess
@@ -401,8 +402,12 @@ _ROS2MSG = {
 # -- measurements (run in a fresh process) ------------------------------------------------------
 
 
-def measure_ours(path: Path) -> dict[str, float]:
-    """Column decoding of the whole bag + metrics; returns figures."""
+def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
+    """Column decoding of the whole bag + metrics; returns figures.
+
+    ``workers``: as :func:`read_columns` (None: automatic, parallel on a large bag; 0: serial).
+    Peak RSS is reported for this process and, separately, for the largest worker process.
+    """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from tvsmc_ros.bag.columns import JOINT_STATE, MULTI_ARRAY, TRAJECTORY, read_columns
     from tvsmc_ros.bag.reader import open_bag
@@ -425,6 +430,7 @@ def measure_ours(path: Path) -> dict[str, float]:
                 "/reference": TRAJECTORY,
             },
             keep={"/tvsmc/diagnostics": keep_rows},
+            workers=workers,
         )
     t_read = time.perf_counter() - t_start
     diag = cols["/tvsmc/diagnostics"]
@@ -435,12 +441,14 @@ def measure_ours(path: Path) -> dict[str, float]:
     )
     elapsed = time.perf_counter() - t_start
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    workers_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     return {
         "messages": float(total),
         "seconds_read": t_read,
         "seconds_total": elapsed,
         "msgs_per_s": total / elapsed,
         "peak_rss_mb": rss_mb,
+        "peak_rss_workers_mb": workers_rss_mb,
         "iae_joint1": m.iae[0],
         "isv_joint1": m.isv[0],
         "output_mb": sum(
@@ -522,12 +530,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--compression", choices=("zstd", "none"), default="zstd", help="chunk compression"
     )
-    p.add_argument("--child", choices=("ours", "rosbags", "mcap_ros2"), help=argparse.SUPPRESS)
+    p.add_argument(
+        "--child", choices=("ours", "ours_serial", "rosbags", "mcap_ros2"), help=argparse.SUPPRESS
+    )
     p.add_argument("--bag", type=Path, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
         fn = {
             "ours": lambda: measure_ours(args.bag),
+            "ours_serial": lambda: measure_ours(args.bag, workers=0),
             "rosbags": lambda: {"msgs_per_s": measure_rosbags(args.bag, args.sample)},
             "mcap_ros2": lambda: {"msgs_per_s": measure_mcap_ros2(args.bag, args.sample)},
         }[args.child]
@@ -546,14 +557,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{size_mb:.0f} MB ({args.compression} chunks), in {gen_s:.1f} s",
             flush=True,
         )
-        ours = _child("ours", path, args.sample)
-        print(
-            f"ours (column reader + metrics): {ours['messages']:,.0f} messages in "
-            f"{ours['seconds_total']:.2f} s (read {ours['seconds_read']:.2f} s) = "
-            f"{ours['msgs_per_s']:,.0f} msgs/s, peak RSS {ours['peak_rss_mb']:.0f} MB "
-            f"(columns kept {ours['output_mb']:.0f} MB); IAE1 {ours['iae_joint1']:.4g} rad s",
-            flush=True,
-        )
+        for mode, what in (("ours_serial", "serial"), ("ours", "automatic: parallel if large")):
+            figures = _child(mode, path, args.sample)
+            print(
+                f"ours ({what}; column reader + metrics): {figures['messages']:,.0f} messages "
+                f"in {figures['seconds_total']:.2f} s (read {figures['seconds_read']:.2f} s) = "
+                f"{figures['msgs_per_s']:,.0f} msgs/s, peak RSS {figures['peak_rss_mb']:.0f} MB"
+                f" (largest worker {figures['peak_rss_workers_mb']:.0f} MB; columns kept "
+                f"{figures['output_mb']:.0f} MB); IAE1 {figures['iae_joint1']:.6g} rad s, "
+                f"ISV1 {figures['isv_joint1']:.6g}",
+                flush=True,
+            )
+            if mode == "ours_serial":
+                serial = figures
+        ours = figures
         rb = _child("rosbags", path, args.sample)["msgs_per_s"]
         print(
             f"rosbags deserialize_cdr per message (sample {args.sample:,}, I/O excluded): "
@@ -567,6 +584,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     best = max(rb, m2)
     ratio = ours["msgs_per_s"] / best
+    print(
+        f"ratio serial / faster baseline = {serial['msgs_per_s'] / best:.1f}x; load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
     print(
         f"ratio ours / faster baseline = {ratio:.1f}x (target >= 50x): "
         f"{'MET' if ratio >= 50 else 'NOT MET'}"

@@ -201,3 +201,143 @@ def test_trajectory_without_points_keeps_nothing() -> None:
     decode_spans(TRAJECTORY, buf, spans, "test", sink)
     cols = sink.finish()
     assert cols.stamp_ns.size == 0 and cols.window_stamp_ns.tolist() == [0, 1000, 2000]
+
+
+# -- serial and parallel reading of whole bags ---------------------------------------------------
+
+import os  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from bag_factory import (  # noqa: E402
+    experiment_messages,
+    make_experiment,
+    write_mcap_ros2_file,
+)
+
+import tvsmc_ros.bag.columns as columns_mod  # noqa: E402
+from tvsmc_ros.bag.columns import CLOCK, read_columns  # noqa: E402
+from tvsmc_ros.bag.reader import open_bag  # noqa: E402
+
+WANTED = {
+    "/joint_states": JOINT_STATE,
+    "/tvsmc/diagnostics": MULTI_ARRAY,
+    "/effort_controller/commands": MULTI_ARRAY,
+    "/reference": TRAJECTORY,
+    "/clock": CLOCK,
+}
+_ORIGINAL_WORK = columns_mod._work
+
+
+@pytest.fixture(scope="module")
+def many_chunks(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("many")
+    msgs = experiment_messages(make_experiment(steps=400), with_clock=True, window=7)
+    return {"mcap_ros2": write_mcap_ros2_file(root / "m2.mcap", msgs, chunk_size=4096)}
+
+
+def _read(path: Path, workers: int, keep=None):
+    with open_bag(path) as bag:
+        return read_columns(bag, WANTED, keep=keep, workers=workers)
+
+
+def _assert_identical(a, b) -> None:
+    assert a.keys() == b.keys()
+    for topic in a:
+        va, vb = vars(a[topic]), vars(b[topic])
+        assert va.keys() == vb.keys()
+        for name, x in va.items():
+            y = vb[name]
+            if isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype and x.shape == y.shape, (topic, name)
+                assert x.tobytes() == y.tobytes(), (topic, name)  # bit for bit, NaN included
+            else:
+                assert x == y, (topic, name)
+
+
+def _dying_work(i: int):
+    if i == 3:
+        os._exit(3)  # a worker killed mid-run: the pool breaks
+    return _ORIGINAL_WORK(i)
+
+
+@pytest.fixture
+def small_batches(monkeypatch):
+    monkeypatch.setattr(columns_mod, "BATCH_BYTES", 8192)
+
+
+@pytest.mark.parametrize("kind", ["mcap_ros2"])
+def test_parallel_equals_serial_bit_for_bit(many_chunks, small_batches, kind) -> None:
+    def keep(labels):
+        return slice(0, 4) if any(lab.startswith("fields=") for lab in labels) else None
+
+    serial = _read(many_chunks[kind], workers=0, keep={"/tvsmc/diagnostics": keep})
+    with open_bag(many_chunks[kind]) as bag:
+        units = columns_mod._units(bag, list(WANTED), columns_mod.BATCH_BYTES)
+    assert sum(u[1] is not None for u in units) >= 4  # several batches for the workers
+    parallel = _read(many_chunks[kind], workers=2, keep={"/tvsmc/diagnostics": keep})
+    _assert_identical(serial, parallel)
+    assert serial["/joint_states"].stamp_ns.size == 400
+    assert serial["/tvsmc/diagnostics"].data.shape == (400, 4)
+
+
+def test_parallel_is_automatic_only_on_large_bags(many_chunks, monkeypatch) -> None:
+    with open_bag(many_chunks["mcap_ros2"]) as bag:
+        job = columns_mod._Job(bag, WANTED, {}, columns_mod._units(bag, list(WANTED), 8192))
+        assert columns_mod._worker_count(None, job) == 0  # small bag: serial
+        assert columns_mod._worker_count(1, job) == 0
+        monkeypatch.setattr(columns_mod, "PARALLEL_MIN_BYTES", 1)
+        monkeypatch.setattr(columns_mod.os, "sched_getaffinity", lambda _pid: {0, 1}, raising=False)
+        assert columns_mod._worker_count(None, job) == 2
+
+
+def test_no_process_pool_falls_back_to_serial(many_chunks, small_batches, monkeypatch) -> None:
+    serial = _read(many_chunks["mcap_ros2"], workers=0)
+
+    def unavailable(*_args, **_kwargs):
+        raise OSError("no semaphores here")
+
+    monkeypatch.setattr(columns_mod, "ProcessPoolExecutor", unavailable)
+    _assert_identical(serial, _read(many_chunks["mcap_ros2"], workers=2))
+
+
+def test_broken_pool_reads_on_serially(many_chunks, small_batches, monkeypatch) -> None:
+    serial = _read(many_chunks["mcap_ros2"], workers=0)
+    monkeypatch.setattr(columns_mod, "_work", _dying_work)
+    _assert_identical(serial, _read(many_chunks["mcap_ros2"], workers=2))
+
+
+def test_walked_chunks_are_read_serially(many_chunks, small_batches, monkeypatch) -> None:
+    # without message indexes every chunk is walked (it may declare channels): the workers
+    # hand the unit back and the rest is read in this process, in order
+    serial = _read(many_chunks["mcap_ros2"], workers=0)
+    original = columns_mod.Bag.read_chunk
+
+    def no_index(self, file_no, chunk_no, topics=None):
+        self._files[file_no].chunks[chunk_no].index.clear()
+        return original(self, file_no, chunk_no, topics)
+
+    monkeypatch.setattr(columns_mod.Bag, "read_chunk", no_index)
+    _assert_identical(serial, _read(many_chunks["mcap_ros2"], workers=2))
+
+
+@pytest.mark.parametrize("which", [1, 5])
+def test_corrupt_chunk_same_error_serial_and_parallel(
+    many_chunks, small_batches, tmp_path, which
+) -> None:
+    from tvsmc_ros.bag.reader import _McapFile
+
+    src = many_chunks["mcap_ros2"]
+    mf = _McapFile(src)
+    ref = mf.chunks[which]
+    mf.close()
+    data = bytearray(src.read_bytes())
+    data[ref.data_offset + ref.data_len // 2] ^= 0x10
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    messages = []
+    for workers in (0, 2):
+        with pytest.raises(BagError) as info:
+            _read(bad, workers=workers)
+        assert "\n" not in str(info.value)
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]

@@ -321,7 +321,9 @@ def test_reference_restart_backwards_is_taken_as_a_restart(loop: Loop) -> None:
 @pytest.fixture(scope="module")
 def rt_plant(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Any, Injector, Path]]:
     tmp = tmp_path_factory.mktemp("plant")
-    ov = realtime_overrides(plant={"duration": 0.0, "command_timeout": 0.05})
+    # command_timeout 0.3 s: the test's stamps come from the newest state it has processed,
+    # which under load lags the plant by tens of ms (0.05 s would make valid commands stale)
+    ov = realtime_overrides(plant={"duration": 0.0, "command_timeout": 0.3})
     params = write_params(tmp / "params.yaml", {"plant": ov["plant"]})
     inj = Injector("plant_probe", diags=False)
     proc = start_node("plant", params, ros_env, tmp / "logs")
@@ -381,15 +383,15 @@ def test_plant_clips_an_over_limit_command(rt_plant) -> None:
     assert inj.spin_until(
         lambda: any(np.array_equal(e, [50.0, -50.0]) for e in _efforts_after(inj, t)), 3.0
     ), "the over-limit command was not applied clipped to ±50 N m"
-    inj.spin_for(0.2)  # and dropped to zero once stale
+    inj.spin_for(0.6)  # and dropped to zero once stale
     assert np.array_equal(inj.seen.states[-1][3], [0.0, 0.0])
 
 
 def test_plant_stale_command_is_not_applied(rt_plant) -> None:
-    """A command answering a sample older than command_timeout is never applied."""
+    """A command answering a sample 1 s old (> command_timeout) is never applied."""
     proc, inj, _ = rt_plant
     t = _latest(inj)
-    inj.cmd_pub.publish(command_msg(t - 500 * H_NS, [9.0, 9.0]))
+    inj.cmd_pub.publish(command_msg(t - 1000 * H_NS, [9.0, 9.0]))
     inj.spin_for(0.2)
     assert all(np.array_equal(e, [0.0, 0.0]) for e in _efforts_after(inj, t))
 
@@ -400,10 +402,10 @@ def test_plant_future_stamped_command_does_not_hold_forever(rt_plant) -> None:
     proc, inj, _ = rt_plant
     t = _latest(inj)
     inj.cmd_pub.publish(command_msg(t + 1000 * 10**9, [7.0, 7.0]))
-    inj.spin_for(0.3)
-    late = _efforts_after(inj, t + 200 * H_NS)
+    inj.spin_for(0.6)
+    late = _efforts_after(inj, t + 400 * H_NS)
     assert late and all(np.array_equal(e, [0.0, 0.0]) for e in late), (
-        "the future-stamped command was still applied 200 ms later"
+        "the future-stamped command was still applied 400 ms later (command_timeout 0.3 s)"
     )
     t2 = _latest(inj)
     inj.cmd_pub.publish(command_msg(t2, [2.0, -2.0]))

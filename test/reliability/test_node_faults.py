@@ -2,8 +2,8 @@
 (SIGKILL), restarted; the recorder interrupted by SIGINT, SIGTERM and SIGKILL.
 
 Realtime (one graph, tests in order): a plant gap, a stale /reference, a killed and restarted
-controller, a killed trajectory node. Lockstep: a killed and restarted controller. Recorder:
-each signal on a lockstep run, the bag read back by rosbags (SIGKILL: after ``tvsmc recover``,
+controller, a killed trajectory node. Lockstep (one graph): a killed and restarted controller,
+then a recorder per signal, the bag read back by rosbags (SIGKILL: after ``tvsmc recover``,
 compared with an independent count of the complete chunks).
 """
 
@@ -198,41 +198,6 @@ class TestRealtime:
             assert np.max(np.abs(r["tau_cmd"])) <= 50.0 and np.isfinite(r["e1"]).all()
 
 
-# --- lockstep -----------------------------------------------------------------------------------
-
-
-def test_lockstep_controller_sigkill_plant_waits_then_continues(
-    rclpy_ctx, ros_env, tmp_path: Path
-) -> None:
-    ov = {"plant": {"duration": 3.0, "resend_timeout": 0.2}}
-    run = _start(tmp_path, ros_env, ov, ("trajectory", "controller", "plant"), "ls_fault_probe")
-    try:
-        assert run.inj.spin_until(lambda: len(run.inj.seen.diags) > 300, 60.0), run.all_logs()
-        run.procs["controller"].send_signal(signal.SIGKILL)
-        run.procs["controller"].wait(timeout=10)
-        run.inj.spin_for(0.3)
-        t_kill = max(t for t, *_ in run.inj.seen.states)
-        run.inj.spin_for(1.0)
-        waiting = [t for t, *_ in run.inj.seen.states if t > t_kill]
-        assert waiting == [], "the plant advanced without a controller"
-        resent = sum(1 for t, *_ in run.inj.seen.states if t == t_kill)
-        assert resent >= 3, f"sample t={t_kill} re-sent {resent - 1} times in 1 s"
-        assert "re-sending" in run.log("plant")
-        run.restart("controller", "_restarted")
-        assert run.inj.spin_until(lambda: run.procs["plant"].poll() is not None, 90.0), (
-            run.all_logs()
-        )
-        run.inj.spin_for(0.3)
-    finally:
-        codes = _stop(run)
-    assert codes == {"trajectory": 0, "controller": 0, "plant": 0}, run.all_logs()
-    _safe_commands(run)
-    stamps = sorted({t for t, *_ in run.inj.seen.states})
-    assert stamps == [k * H_NS for k in range(3001)], "lost or duplicated samples"
-    rows = run.diags_after(t_kill - 1)
-    assert rows[0][0] == t_kill and rows[0][1]["t_manoeuvre"][0] == 0.0, "not re-armed"
-
-
 # --- recorder -----------------------------------------------------------------------------------
 
 TOPICS = ["/clock", "/joint_states", "/reference", "/effort_controller/commands",
@@ -267,52 +232,89 @@ def _stamps(bag: Path) -> tuple[dict[str, int], list[int]]:
     return counts, stamps
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
-                         ids=["SIGINT", "SIGTERM", "SIGKILL"])
-def test_recorder_interrupted_mid_run(rclpy_ctx, ros_env, tmp_path: Path, sig: int) -> None:
-    from std_srvs.srv import Trigger
-
-    bag = tmp_path / "bag"
+@pytest.fixture(scope="class")
+def lockstep_forever(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
+    """A lockstep graph that runs until stopped; recorders come and go on it."""
+    tmp = tmp_path_factory.mktemp("rec")
     ov = {
-        "plant": {"duration": 0.0, "wait_for_start": True},
-        "recorder": {"output": str(bag), "topics": TOPICS, "flush_period": 0.2,
-                     "chunk_size": 64 * 1024},
+        "plant": {"duration": 0.0, "resend_timeout": 0.2},
+        "recorder": {"topics": TOPICS, "flush_period": 0.2, "chunk_size": 64 * 1024},
     }
-    run = _start(tmp_path, ros_env, ov, ("recorder", "trajectory", "controller", "plant"),
-                 f"rec_probe_{int(sig)}")
+    run = _start(tmp, ros_env, ov, ("trajectory", "controller", "plant"), "rec_probe")
     try:
-        ready = run.inj.spin_until(
-            lambda: all(f"subscribed to {t} " in run.log("recorder") for t in TOPICS), 60.0
-        )
-        assert ready, run.all_logs()
-        client = run.inj.node.create_client(Trigger, "/plant/start")
-        assert run.inj.spin_until(client.service_is_ready, 20.0)
-        fut = client.call_async(Trigger.Request())
-        assert run.inj.spin_until(fut.done, 10.0) and fut.result().success
-        assert run.inj.spin_until(lambda: len(run.inj.seen.states) > 2000, 60.0), run.all_logs()
-        t_sig = run.latest_state()
-        code = stop_proc(run.procs.pop("recorder"), sig, timeout=20)
+        assert run.inj.spin_until(lambda: len(run.inj.seen.states) > 300, 60.0), run.all_logs()
+        yield run
     finally:
         codes = _stop(run)
     assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
-    if sig == signal.SIGKILL:
-        assert code == -signal.SIGKILL
-        assert not (bag / "metadata.yaml").exists()
-        expected = _complete_chunk_messages(next(bag.glob("*.mcap")))
-        res = tvsmc(["recover", str(bag), "--out", str(tmp_path / "fixed")], ros_env, 60)
-        assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
-        bag = tmp_path / "fixed"
-        counts, stamps = _stamps(bag)
-        assert sum(counts.values()) == expected, (counts, expected)
-    else:
-        assert code == 0, run.log("recorder")
-        counts, stamps = _stamps(bag)
+    _safe_commands(run)
+
+
+class TestLockstep:
+    """One lockstep graph: the controller is killed and restarted, then a recorder per signal
+    joins, records and is interrupted."""
+
+    def test_controller_sigkill_plant_waits_then_continues(self, lockstep_forever: Run) -> None:
+        run = lockstep_forever
+        run.procs["controller"].send_signal(signal.SIGKILL)
+        run.procs["controller"].wait(timeout=10)
+        run.inj.spin_for(0.3)
+        t_kill = max(t for t, *_ in run.inj.seen.states)
+        run.inj.spin_for(1.0)
+        waiting = [t for t, *_ in run.inj.seen.states if t > t_kill]
+        assert waiting == [], "the plant advanced without a controller"
+        resent = sum(1 for t, *_ in run.inj.seen.states if t == t_kill)
+        assert resent >= 3, f"sample t={t_kill} re-sent {resent - 1} times in 1 s"
+        assert "re-sending" in run.log("plant")
+        run.restart("controller", "_restarted")
+        ok = run.inj.spin_until(lambda: len(run.diags_after(t_kill + 500 * H_NS)) > 0, 60.0)
+        assert ok, run.all_logs()
+        stamps = sorted({t for t, *_ in run.inj.seen.states})
+        assert stamps == list(range(0, stamps[-1] + H_NS, H_NS)), "lost samples"
+        rows = run.diags_after(t_kill - 1)
+        assert rows[0][0] == t_kill and rows[0][1]["t_manoeuvre"][0] == 0.0, "not re-armed"
+
+    @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
+                             ids=["SIGINT", "SIGTERM", "SIGKILL"])
+    def test_recorder_interrupted_mid_run(
+        self, lockstep_forever: Run, tmp_path: Path, sig: int
+    ) -> None:
         import yaml
 
-        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        assert meta["message_count"] == sum(counts.values())
-        assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
-    assert len(set(stamps)) > 1000
-    unique = sorted(set(stamps))  # lockstep re-sends may repeat a stamp; gaps are losses
-    assert unique == [k * H_NS for k in range(len(unique))], "a gap in the recorded states"
-    assert counts["/effort_controller/commands"] >= len(stamps) - 300
+        run = lockstep_forever
+        tag = f"_{signal.Signals(sig).name}"
+        bag = tmp_path / "bag"
+        rec = start_node("recorder", run.params, run.env, run.logs,
+                         extra=["-p", f"output:={bag}"], tag=tag)
+        try:
+            ready = run.inj.spin_until(
+                lambda: all(f"subscribed to {t} " in run.log(f"recorder{tag}") for t in TOPICS),
+                60.0,
+            )
+            assert ready, run.log(f"recorder{tag}")
+            n0 = len(run.inj.seen.states)
+            assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
+            t_sig = run.latest_state()
+            code = stop_proc(rec, sig, timeout=20)
+        finally:
+            if rec.poll() is None:
+                rec.kill()
+        if sig == signal.SIGKILL:
+            assert code == -signal.SIGKILL
+            assert not (bag / "metadata.yaml").exists()
+            expected = _complete_chunk_messages(next(bag.glob("*.mcap")))
+            res = tvsmc(["recover", str(bag), "--out", str(tmp_path / "fixed")], run.env, 60)
+            assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+            counts, stamps = _stamps(tmp_path / "fixed")
+            assert sum(counts.values()) == expected, (counts, expected)
+        else:
+            assert code == 0, run.log(f"recorder{tag}")
+            counts, stamps = _stamps(bag)
+            doc = yaml.safe_load((bag / "metadata.yaml").read_text())
+            assert doc["rosbag2_bagfile_information"]["message_count"] == sum(counts.values())
+            assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
+        unique = sorted(set(stamps))  # lockstep re-sends may repeat a stamp; gaps are losses
+        assert len(unique) > 1000
+        assert unique == list(range(unique[0], unique[-1] + H_NS, H_NS)), "a gap in the states"
+        assert counts["/effort_controller/commands"] >= len(unique) - 300
+        assert counts["/reference"] >= 1

@@ -59,11 +59,13 @@ def test_lockstep_bag_loses_nothing(lockstep_run: Run) -> None:
     out, res = lockstep_run
     assert res.returncode == 0, res.stderr
     counts = _counts(out / "bag")
-    n = 2000  # 2 s at 1 kHz: samples t_0 .. t_N on the plant side, N commands
-    assert counts["/effort_controller/commands"] == n
-    assert counts["/tvsmc/diagnostics"] == n
+    # 2 s at 1 kHz: the plant publishes samples t_0 .. t_N (N = 2000) and the controller
+    # answers every one of them (the answer to t_N is recorded, never applied).
+    n = 2000
     assert counts["/joint_states"] == n + 1
     assert counts["/clock"] == n + 1
+    assert counts["/effort_controller/commands"] == n + 1
+    assert counts["/tvsmc/diagnostics"] == n + 1
     assert counts["/reference"] >= 1
 
 

@@ -539,22 +539,46 @@ def _stamp_ns(arrays: Arrays, name: str = "stamp") -> NDArray[np.int64]:
     return arrays[f"{name}.sec"] * NS + arrays[f"{name}.nsec"]
 
 
-class _Rows:
-    """Growing list of row blocks per key, concatenated once at the end."""
+_I64_MAX = np.iinfo(np.int64).max
+_ROWS_MAX_PREALLOC = 512 << 20
+"""Largest column preallocated from a message count [bytes]; beyond, columns grow by doubling
+(a count comes from the bag's summary, which a corrupt file may overstate)."""
 
-    def __init__(self) -> None:
-        self.blocks: dict[str, list[NDArray]] = {}
+
+class _Rows:
+    """Columns filled in place, block by block: preallocated from the expected row count (the
+    topic's message count) when known, else grown by doubling; no concatenation at the end,
+    so the peak memory is about the kept columns."""
+
+    def __init__(self, capacity: int = 0) -> None:
+        self.capacity = max(int(capacity), 0)
+        self.cols: dict[str, NDArray] = {}
+        self.size: dict[str, int] = {}
 
     def add(self, **arrays: NDArray) -> None:
         for k, v in arrays.items():
-            self.blocks.setdefault(k, []).append(v)
+            m = v.shape[0]
+            n = self.size.get(k, 0)
+            col = self.cols.get(k)
+            if col is None:
+                row_bytes = max(v.dtype.itemsize * int(np.prod(v.shape[1:], dtype=np.int64)), 1)
+                cap = max(min(self.capacity, _ROWS_MAX_PREALLOC // row_bytes), m, 1024)
+                col = np.empty((cap, *v.shape[1:]), dtype=v.dtype)
+                self.cols[k] = col
+            elif n + m > col.shape[0]:
+                grown = np.empty((max(2 * col.shape[0], n + m), *col.shape[1:]), dtype=col.dtype)
+                grown[:n] = col[:n]
+                self.cols[k] = col = grown
+            col[n : n + m] = v
+            self.size[k] = n + m
 
     def get(self, key: str, empty: NDArray) -> NDArray:
-        """The rows of ``key`` in one array; the blocks are released (call once per key)."""
-        blocks = self.blocks.pop(key, None)
-        if not blocks:
+        """The rows of ``key`` (call once per key: the collector lets go of them)."""
+        col = self.cols.pop(key, None)
+        n = self.size.pop(key, 0)
+        if col is None or n == 0:
             return empty
-        return blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+        return col[:n]
 
 
 def _order(stamp: NDArray[np.int64], log_time: NDArray[np.int64]) -> NDArray[np.int64] | slice:
@@ -593,10 +617,10 @@ class JointStateColumns:
 
 
 class _JointStateSink:
-    def __init__(self, topic: str) -> None:
+    def __init__(self, topic: str, capacity: int = 0) -> None:
         self.topic = topic
         self.names: tuple[str, ...] | None = None
-        self.rows = _Rows()
+        self.rows = _Rows(capacity)
 
     def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
         """Decode every float field."""
@@ -669,12 +693,14 @@ class MultiArrayColumns:
 
 
 class _MultiArraySink:
-    def __init__(self, topic: str, keep: Callable[[tuple[str, ...]], Selection]) -> None:
+    def __init__(
+        self, topic: str, keep: Callable[[tuple[str, ...]], Selection], capacity: int = 0
+    ) -> None:
         self.topic = topic
         self.keep = keep
         self.layout: tuple[tuple[str, ...], tuple[int, ...]] | None = None
         self.n_data: object = None
-        self.rows = _Rows()
+        self.rows = _Rows(capacity)
 
     def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
         """The ``data`` elements that ``keep`` asks for, from the layout labels."""
@@ -817,7 +843,7 @@ class _TrajectorySink:
             return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
         head, log_t = cat(0, 0), cat(1, 0)
-        pts = cat(2, np.iinfo(np.int64).max)
+        pts = cat(2, _I64_MAX)
         vals = [cat(k, np.nan) for k in (3, 4, 5)]
         if head.size > 1 and not np.all(np.diff(head) > 0):
             order = np.lexsort((-log_t, head))  # by stamp; equal stamps: latest record first
@@ -827,8 +853,8 @@ class _TrajectorySink:
             head, log_t, pts = head[order], log_t[order], pts[order]
             vals = [v[order] for v in vals]
         last = head.size - 1
-        nxt = np.append(head[1:], np.iinfo(np.int64).max)
-        mask = (pts < nxt[:, None]) & (pts != np.iinfo(np.int64).max)
+        nxt = np.append(head[1:], _I64_MAX)
+        mask = (pts < nxt[:, None]) & (pts != _I64_MAX)
         if not final:
             mask[last] = False
         self.kept.add(stamp=pts[mask], p=vals[0][mask], v=vals[1][mask], a=vals[2][mask])
@@ -838,14 +864,78 @@ class _TrajectorySink:
             w = (head[last:], log_t[last:], pts[last:], *(v[last:] for v in vals))
             self.pending = [w]
 
+    @staticmethod
+    def pretrim(items: list[Item]) -> Item | None:
+        """Worker side of :meth:`flush` for one batch: when its windows are error-free, of one
+        point count and in strictly increasing stamp order, every window but the last trimmed
+        by its successor (what ``flush`` would keep), the last one whole; else None."""
+        if not items or any(error is not None for _n, error, _w in items):
+            return None
+        windows = [w for _n, _e, w in items]
+        assert all(isinstance(w, tuple) for w in windows)
+        m = windows[0][2].shape[1]  # type: ignore[index]
+        if any(w[2].shape[1] != m for w in windows):  # type: ignore[index]
+            return None
+        cols = [
+            np.concatenate([w[k] for w in windows])  # type: ignore[index]
+            for k in range(6)
+        ]
+        head = cols[0]
+        if head.size > 1 and not bool(np.all(np.diff(head) > 0)):
+            return None
+        pts = cols[2][:-1]
+        mask = (pts < head[1:, None]) & (pts != _I64_MAX)
+        kept = tuple(c[:-1][mask] for c in cols[2:])
+        last = tuple(c[-1:] for c in cols)
+        return (tuple(n for n, _e, _w in items), head, kept, last)
+
+    def can_take(self, trimmed: Item) -> bool:
+        """Whether :meth:`take` gives what ``add`` + ``flush`` would: the window carried from
+        the previous batch (if any) is earlier than the batch and of the same point count."""
+        _names, head, _kept, last = trimmed
+        assert isinstance(head, np.ndarray) and isinstance(last, tuple)
+        if not self.pending:
+            return True
+        if len(self.pending) != 1:
+            return False
+        carry = self.pending[0]
+        return (
+            carry[0].size == 1
+            and carry[2].shape[1] == last[2].shape[1]
+            and bool(carry[0][-1] < head[0])
+        )
+
+    def take(self, trimmed: Item) -> None:
+        """Add a batch pre-trimmed by :meth:`pretrim` and flush it (after :meth:`can_take`)."""
+        names_list, head, kept, last = trimmed
+        assert isinstance(names_list, tuple) and isinstance(head, np.ndarray)
+        assert isinstance(kept, tuple) and isinstance(last, tuple)
+        for names in names_list:
+            assert isinstance(names, tuple)
+            if self.names is None:
+                self.names = names
+            elif names != self.names:
+                raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        if self.pending:
+            c_head, _c_log, c_pts, *c_vals = self.pending[0]
+            mask = (c_pts < head[0]) & (c_pts != _I64_MAX)
+            c_p, c_v, c_a = (x[mask] for x in c_vals)
+            self.kept.add(stamp=c_pts[mask], p=c_p, v=c_v, a=c_a)
+            self.windows.append(c_head)
+        self.kept.add(stamp=kept[0], p=kept[1], v=kept[2], a=kept[3])
+        self.windows.append(head[:-1])
+        self.pending = [last]
+
     def finish(self) -> TrajectoryColumns:
         self.flush(final=True)
         n = len(self.names or ())
         stamp = self.kept.get("stamp", np.empty(0, np.int64))
-        order = np.argsort(stamp, kind="stable")
-        keep = np.ones(order.size, dtype=bool)
-        keep[:-1] = stamp[order[1:]] != stamp[order[:-1]]  # equal stamps: the later one wins
-        order = order[keep]
+        order: NDArray[np.int64] | slice = slice(None)  # no copy when already increasing
+        if stamp.size > 1 and not bool(np.all(stamp[1:] > stamp[:-1])):
+            order = np.argsort(stamp, kind="stable")
+            keep = np.ones(order.size, dtype=bool)
+            keep[:-1] = stamp[order[1:]] != stamp[order[:-1]]  # equal stamps: the later wins
+            order = order[keep]
         get = [self.kept.get(k, np.empty((0, n)))[order] for k in ("p", "v", "a")]
         windows = np.concatenate(self.windows) if self.windows else np.empty(0, np.int64)
         return TrajectoryColumns(self.names or (), stamp[order], *get, np.sort(windows))
@@ -860,8 +950,8 @@ class ClockColumns:
 
 
 class _ClockSink:
-    def __init__(self, topic: str) -> None:
-        self.rows = _Rows()
+    def __init__(self, topic: str, capacity: int = 0) -> None:
+        self.rows = _Rows(capacity)
 
     def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
         """Decode every float field."""
@@ -936,15 +1026,16 @@ def read_columns(
     for topic, msg_type in topics.items():
         if topic not in present:
             continue
-        bag.require(topic, msg_type)
+        count = bag.require(topic, msg_type).count
         if msg_type == JOINT_STATE:
-            sinks[topic] = _JointStateSink(topic)
+            sinks[topic] = _JointStateSink(topic, count)
         elif msg_type == MULTI_ARRAY:
-            sinks[topic] = _MultiArraySink(topic, (keep or {}).get(topic, lambda _labels: None))
+            choose = (keep or {}).get(topic, lambda _labels: None)
+            sinks[topic] = _MultiArraySink(topic, choose, count)
         elif msg_type == TRAJECTORY:
             sinks[topic] = _TrajectorySink(topic)
         elif msg_type == CLOCK:
-            sinks[topic] = _ClockSink(topic)
+            sinks[topic] = _ClockSink(topic, count)
         else:
             raise BagError(f"{topic}: no column decoder for {msg_type}")
     job = _Job(bag, dict(topics), sinks, _units(bag, list(sinks), BATCH_BYTES))
@@ -974,8 +1065,9 @@ _AHEAD = 3
 
 Unit = tuple[int, tuple[int, ...] | None, int]
 """(file number, chunk numbers or None for the file's messages outside chunks, bytes)."""
-Calls = list[list[tuple[str, list[Item]]]]
-"""What a worker decoded from one unit: per chunk batch, per topic, the prepared rows."""
+Calls = list[list[tuple[str, str, list[Item] | Item]]]
+"""What a worker decoded from one unit: per chunk batch, per topic, the prepared rows
+(``"items"``) or, for reference windows, the batch pre-trimmed (``"trimmed"``)."""
 
 
 @dataclass
@@ -1069,26 +1161,45 @@ def _work(i: int) -> tuple[Calls, BagError | None] | None:
         for chunk in _load(job.bag, job.units[i], list(job.sinks)):
             if chunk.walked:
                 return None
-            per: list[tuple[str, list[Item]]] = []
+            per: list[tuple[str, str, list[Item] | Item]] = []
             out.append(per)
             for topic, spans in chunk.spans.items():
                 rec = _Recorder(job.sinks[topic])
-                per.append((topic, rec.items))
+                per.append((topic, "items", rec.items))
                 where = f"{chunk.where} {topic}"
                 decode_spans(job.topics[topic], chunk.buf, spans, where, rec, caches[topic])
+                if isinstance(job.sinks[topic], _TrajectorySink):
+                    trimmed = _TrajectorySink.pretrim(rec.items)
+                    if trimmed is not None:
+                        per[-1] = (topic, "trimmed", trimmed)
     except BagError as exc:
         return out, exc
     return out, None
 
 
-def _replay(job: _Job, calls: Calls) -> None:
+def _replay(job: _Job, calls: Calls) -> bool:
+    """Hand a unit's rows to the sinks, as the serial path would; False (nothing handed) when
+    a pre-trimmed batch does not follow on from the windows before it."""
     for per in calls:
-        for topic, items in per:
+        for topic, kind, payload in per:
             sink = job.sinks[topic]
-            for item in items:
+            if kind == "trimmed":
+                assert isinstance(sink, _TrajectorySink) and isinstance(payload, tuple)
+                if not sink.can_take(payload):
+                    return False
+    for per in calls:
+        for topic, kind, payload in per:
+            sink = job.sinks[topic]
+            if kind == "trimmed":
+                assert isinstance(sink, _TrajectorySink) and isinstance(payload, tuple)
+                sink.take(payload)
+                continue
+            assert isinstance(payload, list)
+            for item in payload:
                 sink.add(item)
             if isinstance(sink, _TrajectorySink):
                 sink.flush()
+    return True
 
 
 def _run_parallel(job: _Job, n_workers: int) -> int:
@@ -1120,7 +1231,8 @@ def _run_parallel(job: _Job, n_workers: int) -> int:
                 return i
             if calls is None:
                 return i
-            _replay(job, calls[0])
+            if not _replay(job, calls[0]):
+                return i
             if calls[1] is not None:
                 raise calls[1]
         return len(job.units)

@@ -204,6 +204,7 @@ class _McapFile:
         self.chunks: list[_ChunkRef] = []
         self.unchunked: list[_Unchunked] = []
         self.counts: dict[int, int] | None = None
+        self._zstd: zstandard.ZstdDecompressor | None = None
         self._check_envelope()
         self._scan()
         self._read_summary()
@@ -344,9 +345,9 @@ class _McapFile:
             if ref.compression == "":
                 out = raw
             elif ref.compression == "zstd":
-                out = zstandard.ZstdDecompressor().decompress(
-                    raw, max_output_size=max(ref.uncompressed_size, 1)
-                )
+                if self._zstd is None:  # one context per file, reused for every chunk
+                    self._zstd = zstandard.ZstdDecompressor()
+                out = self._zstd.decompress(raw, max_output_size=max(ref.uncompressed_size, 1))
             elif ref.compression == "lz4":
                 import lz4.frame  # a dependency of mcap; only needed for lz4 bags
 
