@@ -11,9 +11,14 @@ Then, in a fresh subprocess (so peak RSS is that of the reading alone):
   order, all four topics): ``rosbags`` typestore ``deserialize_cdr`` and the ``mcap_ros2``
   decoder, per message on the raw bytes (I/O not counted: favours the baselines).
 
+Ours is measured twice: serial (``workers=0``) and automatic (forked worker processes on a
+large bag; peak RSS of this process and of the largest worker reported apart). All four
+measurements run ``--repeat`` rounds, interleaved, and the best of each is compared (on a
+shared machine the load varies within a run); CPU seconds are reported too (workers included).
+
 Prints figures and the ratio against the faster baseline (target >= 50x).
 
-Usage: ``python bench/bench_analysis.py [--minutes 60] [--keep DIR]``
+Usage: ``python bench/bench_analysis.py [--minutes 60] [--keep DIR] [--repeat 3]``
 """
 
 from __future__ import annotations
@@ -419,6 +424,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
         return np.array([r * N_JOINTS + j for r in rows for j in range(N_JOINTS)])
 
     t_start = time.perf_counter()
+    cpu_start = time.process_time()
     with open_bag(path) as bag:
         total = sum(t.count for t in bag.topics().values())
         cols = read_columns(
@@ -440,6 +446,9 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
         t, data[:, 0], data[:, 1], tf=1.0, tau_max=50.0, t0=0.0, saturated=data[:, 2]
     )
     elapsed = time.perf_counter() - t_start
+    cpu = time.process_time() - cpu_start
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu += children.ru_utime + children.ru_stime  # the worker processes (reaped by now)
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     workers_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     return {
@@ -447,6 +456,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
         "seconds_read": t_read,
         "seconds_total": elapsed,
         "msgs_per_s": total / elapsed,
+        "cpu_s": cpu,
         "peak_rss_mb": rss_mb,
         "peak_rss_workers_mb": workers_rss_mb,
         "iae_joint1": m.iae[0],
@@ -475,19 +485,20 @@ def _sample_raw(path: Path, n: int) -> list[tuple[str, str, bytes]]:
     return out
 
 
-def measure_rosbags(path: Path, n: int) -> float:
-    """Per-message rosbags deserialize_cdr on raw bytes (I/O excluded); messages/s."""
+def measure_rosbags(path: Path, n: int) -> dict[str, float]:
+    """Per-message rosbags deserialize_cdr on raw bytes (I/O excluded): messages/s, CPU s."""
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     sample = _sample_raw(path, n)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _topic, typ, data in sample:
         ts.deserialize_cdr(data, typ)
-    return len(sample) / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"msgs_per_s": len(sample) / wall, "msgs_per_cpu_s": len(sample) / cpu}
 
 
-def measure_mcap_ros2(path: Path, n: int) -> float:
+def measure_mcap_ros2(path: Path, n: int) -> dict[str, float]:
     """Per-message mcap_ros2 decoder on the same raw sample (I/O excluded); messages/s.
 
     (The ``mcap`` SeekingReader's own iteration was tried first: on the 1-hour bag it grew past
@@ -502,10 +513,11 @@ def measure_mcap_ros2(path: Path, n: int) -> float:
         schema = Schema(id=sid, name=t, encoding="ros2msg", data=_ROS2MSG[t].encode())
         decoders[t] = factory.decoder_for("cdr", schema)
     sample = _sample_raw(path, n)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _topic, typ, data in sample:
         decoders[typ](data)
-    return len(sample) / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"msgs_per_s": len(sample) / wall, "msgs_per_cpu_s": len(sample) / cpu}
 
 
 def _child(mode: str, path: Path, n: int) -> dict[str, float]:
@@ -520,6 +532,29 @@ def _child(mode: str, path: Path, n: int) -> dict[str, float]:
     return json.loads(res.stdout)
 
 
+_MODES = ("ours_serial", "ours", "rosbags", "mcap_ros2")
+
+
+def _describe(mode: str, f: dict[str, float]) -> str:
+    if mode == "rosbags":
+        what = "rosbags deserialize_cdr per message (I/O excluded)"
+    elif mode == "mcap_ros2":
+        what = "mcap_ros2 decoder per message (same sample, I/O excluded)"
+    else:
+        kind = "serial" if mode == "ours_serial" else "automatic: parallel if large"
+        return (
+            f"ours ({kind}; column reader + metrics): {f['messages']:,.0f} messages in "
+            f"{f['seconds_total']:.2f} s (read {f['seconds_read']:.2f} s, CPU {f['cpu_s']:.2f} s) "
+            f"= {f['msgs_per_s']:,.0f} msgs/s, peak RSS {f['peak_rss_mb']:.0f} MB (largest "
+            f"worker {f['peak_rss_workers_mb']:.0f} MB; columns kept {f['output_mb']:.0f} MB); "
+            f"IAE1 {f['iae_joint1']:.6g} rad s, ISV1 {f['isv_joint1']:.6g}; load {f['load']:.1f}"
+        )
+    return (
+        f"{what}: {f['msgs_per_s']:,.0f} msgs/s ({f['msgs_per_cpu_s']:,.0f} per CPU s); "
+        f"load {f['load']:.1f}"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--minutes", type=float, default=60.0, help="recording length [min]")
@@ -527,6 +562,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reference-every", type=int, default=10, help="samples per window")
     p.add_argument("--window", type=int, default=20, help="points per reference window")
     p.add_argument("--keep", type=Path, help="write the bag here and keep it")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="rounds of all measurements, interleaved; the best of each is compared "
+        "(a shared machine's load varies during a run)",
+    )
     p.add_argument(
         "--compression", choices=("zstd", "none"), default="zstd", help="chunk compression"
     )
@@ -539,8 +581,8 @@ def main(argv: list[str] | None = None) -> int:
         fn = {
             "ours": lambda: measure_ours(args.bag),
             "ours_serial": lambda: measure_ours(args.bag, workers=0),
-            "rosbags": lambda: {"msgs_per_s": measure_rosbags(args.bag, args.sample)},
-            "mcap_ros2": lambda: {"msgs_per_s": measure_mcap_ros2(args.bag, args.sample)},
+            "rosbags": lambda: measure_rosbags(args.bag, args.sample),
+            "mcap_ros2": lambda: measure_mcap_ros2(args.bag, args.sample),
         }[args.child]
         print(json.dumps(fn()))
         return 0
@@ -557,40 +599,30 @@ def main(argv: list[str] | None = None) -> int:
             f"{size_mb:.0f} MB ({args.compression} chunks), in {gen_s:.1f} s",
             flush=True,
         )
-        for mode, what in (("ours_serial", "serial"), ("ours", "automatic: parallel if large")):
-            figures = _child(mode, path, args.sample)
-            print(
-                f"ours ({what}; column reader + metrics): {figures['messages']:,.0f} messages "
-                f"in {figures['seconds_total']:.2f} s (read {figures['seconds_read']:.2f} s) = "
-                f"{figures['msgs_per_s']:,.0f} msgs/s, peak RSS {figures['peak_rss_mb']:.0f} MB"
-                f" (largest worker {figures['peak_rss_workers_mb']:.0f} MB; columns kept "
-                f"{figures['output_mb']:.0f} MB); IAE1 {figures['iae_joint1']:.6g} rad s, "
-                f"ISV1 {figures['isv_joint1']:.6g}",
-                flush=True,
-            )
-            if mode == "ours_serial":
-                serial = figures
-        ours = figures
-        rb = _child("rosbags", path, args.sample)["msgs_per_s"]
+        runs: dict[str, list[dict[str, float]]] = {m: [] for m in _MODES}
+        for rnd in range(max(args.repeat, 1)):
+            for mode in _MODES:
+                figures = _child(mode, path, args.sample)
+                figures["load"] = os.getloadavg()[0]
+                runs[mode].append(figures)
+                print(f"round {rnd + 1} {_describe(mode, figures)}", flush=True)
+    best = {m: max(r, key=lambda f: f["msgs_per_s"]) for m, r in runs.items()}
+    print("best of each:")
+    for mode in _MODES:
+        print(f"  {_describe(mode, best[mode])}")
+    base = max(best["rosbags"]["msgs_per_s"], best["mcap_ros2"]["msgs_per_s"])
+    base_cpu = max(best["rosbags"]["msgs_per_cpu_s"], best["mcap_ros2"]["msgs_per_cpu_s"])
+    for mode in ("ours_serial", "ours"):
+        f = best[mode]
         print(
-            f"rosbags deserialize_cdr per message (sample {args.sample:,}, I/O excluded): "
-            f"{rb:,.0f} msgs/s",
-            flush=True,
+            f"ratio {mode} / faster baseline = {f['msgs_per_s'] / base:.1f}x wall-clock, "
+            f"{f['messages'] / f['cpu_s'] / base_cpu:.1f}x per CPU second"
         )
-        m2 = _child("mcap_ros2", path, args.sample)["msgs_per_s"]
-        print(
-            f"mcap_ros2 decoder per message (same sample, I/O excluded): {m2:,.0f} msgs/s",
-            flush=True,
-        )
-    best = max(rb, m2)
-    ratio = ours["msgs_per_s"] / best
-    print(
-        f"ratio serial / faster baseline = {serial['msgs_per_s'] / best:.1f}x; load average "
-        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
-    )
+    ratio = best["ours"]["msgs_per_s"] / base
     print(
         f"ratio ours / faster baseline = {ratio:.1f}x (target >= 50x): "
-        f"{'MET' if ratio >= 50 else 'NOT MET'}"
+        f"{'MET' if ratio >= 50 else 'NOT MET'}; load average now {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} CPUs"
     )
     return 0
 

@@ -249,6 +249,7 @@ def _assert_identical(a, b) -> None:
             y = vb[name]
             if isinstance(x, np.ndarray):
                 assert x.dtype == y.dtype and x.shape == y.shape, (topic, name)
+                assert x.strides == y.strides, (topic, name)  # layout too: results downstream
                 assert x.tobytes() == y.tobytes(), (topic, name)  # bit for bit, NaN included
             else:
                 assert x == y, (topic, name)
@@ -278,14 +279,23 @@ def test_parallel_equals_serial_bit_for_bit(many_chunks, small_batches, kind) ->
     _assert_identical(serial, parallel)
     assert serial["/joint_states"].stamp_ns.size == 400
     assert serial["/tvsmc/diagnostics"].data.shape == (400, 4)
+    # selected columns come in Fortran order, all columns otherwise in C order (as before)
+    assert serial["/tvsmc/diagnostics"].data.flags["F_CONTIGUOUS"]
+    assert _read(many_chunks[kind], workers=0)["/tvsmc/diagnostics"].data.flags["C_CONTIGUOUS"]
 
 
 def test_parallel_is_automatic_only_on_large_bags(many_chunks, monkeypatch) -> None:
+    monkeypatch.delenv("TVSMC_BAG_WORKERS", raising=False)
     with open_bag(many_chunks["mcap_ros2"]) as bag:
         job = columns_mod._Job(bag, WANTED, {}, columns_mod._units(bag, list(WANTED), 8192))
         assert columns_mod._worker_count(None, job) == 0  # small bag: serial
         assert columns_mod._worker_count(1, job) == 0
+        monkeypatch.setenv("TVSMC_BAG_WORKERS", "2")
+        assert columns_mod._worker_count(None, job) == 2  # forced by the environment
+        monkeypatch.setenv("TVSMC_BAG_WORKERS", "0")
         monkeypatch.setattr(columns_mod, "PARALLEL_MIN_BYTES", 1)
+        assert columns_mod._worker_count(None, job) == 0  # refused by the environment
+        monkeypatch.delenv("TVSMC_BAG_WORKERS")
         monkeypatch.setattr(columns_mod.os, "sched_getaffinity", lambda _pid: {0, 1}, raising=False)
         assert columns_mod._worker_count(None, job) == 2
 
@@ -341,3 +351,34 @@ def test_corrupt_chunk_same_error_serial_and_parallel(
         assert "\n" not in str(info.value)
         messages.append(str(info.value))
     assert messages[0] == messages[1]
+
+
+def test_out_of_order_reference_windows_parallel_equals_serial(
+    tmp_path, small_batches, monkeypatch
+) -> None:
+    # windows whose header stamps go back in time (or repeat) across batches: the workers'
+    # pre-trimmed batches cannot follow on, and the rest is read serially, in order
+    import dataclasses
+
+    from bag_factory import _header
+
+    msgs = experiment_messages(make_experiment(steps=400), window=7)
+    refs = [i for i, m in enumerate(msgs) if m[0] == "/reference"]
+    for k, stamp_of in ((25, 5), (31, 30)):
+        topic, typ, log, msg = msgs[refs[k]]
+        earlier = msgs[refs[stamp_of]][3].header.stamp
+        stamp_ns = earlier.sec * NS + earlier.nanosec
+        msgs[refs[k]] = (topic, typ, log, dataclasses.replace(msg, header=_header(stamp_ns)))
+    path = write_mcap_ros2_file(tmp_path / "ooo.mcap", msgs, chunk_size=4096)
+    serial = _read(path, workers=0)
+    refused = []
+    original = columns_mod._TrajectorySink.can_take
+
+    def spy(self, trimmed):
+        ok = original(self, trimmed)
+        refused.append(not ok)
+        return ok
+
+    monkeypatch.setattr(columns_mod._TrajectorySink, "can_take", spy)
+    _assert_identical(serial, _read(path, workers=2))
+    assert any(refused)

@@ -10,10 +10,19 @@ group whose structure bytes equal the template's is then decoded at once with st
 the rest are decoded one by one. Alignment (XCDR1, plain CDR) is relative to the byte after the
 4-byte encapsulation header; little- and big-endian payloads are both read.
 
+Checks and value reads of a layout are one gather each of typed values (unaligned views at
+byte offsets of every message, zero-copy strided when the messages are evenly spaced): the
+structure bytes as masked 8-byte words, the stamp digits, the integers, the float runs.
+
 Types: sensor_msgs/msg/JointState, std_msgs/msg/Float64MultiArray (layout dim labels kept; a
 ``stamp=<sec>.<nanosec>`` label becomes the time stamp, its digits decoded column-wise),
 trajectory_msgs/msg/JointTrajectory (preview windows) and rosgraph_msgs/msg/Clock.
-Memory: one decompressed chunk at a time plus the columns kept.
+
+Large bags are read by forked worker processes (decompression and decoding of batches of
+chunks), their rows handed to the collectors in bag order by the calling process, so serial and
+parallel reading give identical columns (see :func:`read_columns`).
+Memory: per process one batch of decompressed chunks (a few in flight on the parallel path)
+plus the columns kept, which are preallocated from the topics' message counts.
 """
 
 from __future__ import annotations
@@ -554,6 +563,9 @@ class _Rows:
         self.capacity = max(int(capacity), 0)
         self.cols: dict[str, NDArray] = {}
         self.size: dict[str, int] = {}
+        self.fortran: set[str] = set()
+        """Keys kept in Fortran order (the memory layout earlier versions returned them in,
+        which numerical results downstream can depend on in their last bits)."""
 
     def add(self, **arrays: NDArray) -> None:
         for k, v in arrays.items():
@@ -563,10 +575,13 @@ class _Rows:
             if col is None:
                 row_bytes = max(v.dtype.itemsize * int(np.prod(v.shape[1:], dtype=np.int64)), 1)
                 cap = max(min(self.capacity, _ROWS_MAX_PREALLOC // row_bytes), m, 1024)
-                col = np.empty((cap, *v.shape[1:]), dtype=v.dtype)
+                order = "F" if k in self.fortran else "C"
+                col = np.empty((cap, *v.shape[1:]), dtype=v.dtype, order=order)
                 self.cols[k] = col
             elif n + m > col.shape[0]:
-                grown = np.empty((max(2 * col.shape[0], n + m), *col.shape[1:]), dtype=col.dtype)
+                order = "F" if k in self.fortran else "C"
+                shape = (max(2 * col.shape[0], n + m), *col.shape[1:])
+                grown = np.empty(shape, dtype=col.dtype, order=order)
                 grown[:n] = col[:n]
                 self.cols[k] = col = grown
             col[n : n + m] = v
@@ -578,6 +593,8 @@ class _Rows:
         n = self.size.pop(key, 0)
         if col is None or n == 0:
             return empty
+        if key in self.fortran and n != col.shape[0]:
+            return np.asfortranarray(col[:n])
         return col[:n]
 
 
@@ -734,6 +751,8 @@ class _MultiArraySink:
         if self.layout is None:
             self.layout = (labels, sizes)
             self.n_data = n_data
+            if self.keep(labels) is not None:  # selected columns: Fortran order, as before
+                self.rows.fortran.add("data")
         elif self.layout != (labels, sizes):
             raise BagError(f"{self.topic}: layout changed from {self.layout[0]} to {labels}")
         elif n_data != self.n_data:
@@ -802,6 +821,9 @@ class _TrajectorySink:
         head = _stamp_ns(arrays)
         fields = []
         for k, f in enumerate(("positions", "velocities", "accelerations")):
+            if m and n and all(counts[k] == n for counts in shape):  # every point filled
+                fields.append(np.stack([arrays[f"{i}.{f}"] for i in range(m)], axis=1))
+                continue
             block = np.full((rows, m, n), np.nan)
             for i, counts in enumerate(shape):
                 if counts[k] == n:
@@ -810,8 +832,10 @@ class _TrajectorySink:
                     return (names, f"{self.topic}: point {i} {f} has {counts[k]} entries", ())
             fields.append(block)
         tfs = np.zeros((rows, m), dtype=np.int64)
-        for i in range(m):
-            tfs[:, i] = _stamp_ns(arrays, f"{i}.tfs")
+        if m:
+            sec = np.stack([arrays[f"{i}.tfs.sec"] for i in range(m)], axis=1)
+            nsec = np.stack([arrays[f"{i}.tfs.nsec"] for i in range(m)], axis=1)
+            tfs[:] = sec * NS + nsec
         return (names, None, (head, log_time, head[:, None] + tfs, *fields))
 
     def add(self, item: Item) -> None:
@@ -884,8 +908,9 @@ class _TrajectorySink:
         if head.size > 1 and not bool(np.all(np.diff(head) > 0)):
             return None
         pts = cols[2][:-1]
-        mask = (pts < head[1:, None]) & (pts != _I64_MAX)
-        kept = tuple(c[:-1][mask] for c in cols[2:])
+        idx = np.flatnonzero((pts < head[1:, None]) & (pts != _I64_MAX))  # row-major order
+        n = cols[3].shape[2]
+        kept = (pts.reshape(-1)[idx], *(c[:-1].reshape(-1, n)[idx] for c in cols[3:]))
         last = tuple(c[-1:] for c in cols)
         return (tuple(n for n, _e, _w in items), head, kept, last)
 
@@ -1007,8 +1032,8 @@ def read_columns(
         For Float64MultiArray topics: a function of the layout labels returning the slice of
         ``data`` to keep (None keeps all), to bound memory on long recordings.
     workers : int, optional
-        Worker processes; None picks the CPUs available to this process on a large bag (else
-        serial); 0 or 1 reads serially.
+        Worker processes; None takes ``$TVSMC_BAG_WORKERS`` when set, else the CPUs available
+        to this process on a large bag (else serial); 0 or 1 reads serially.
 
     Returns
     -------
@@ -1109,8 +1134,14 @@ def _load(bag: Bag, unit: Unit, wanted: list[str]) -> Iterator[ChunkData]:
 
 
 def _worker_count(workers: int | None, job: _Job) -> int:
+    """Worker processes for the job: ``workers``, else ``$TVSMC_BAG_WORKERS``, else the CPUs
+    available on a large bag; 0 (serial) when below 2, without ``fork``, or in a daemonic
+    process (which may not have children)."""
+    env = os.environ.get("TVSMC_BAG_WORKERS", "").strip()
     if workers is not None:
         n = workers
+    elif env.isdigit():
+        n = int(env)
     elif sum(u[2] for u in job.units) < PARALLEL_MIN_BYTES:
         return 0
     else:
@@ -1119,6 +1150,8 @@ def _worker_count(workers: int | None, job: _Job) -> int:
         except (AttributeError, OSError):
             n = os.cpu_count() or 1
     if n < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return 0
+    if multiprocessing.current_process().daemon:
         return 0
     return min(n, sum(1 for u in job.units if u[1] is not None))
 

@@ -333,6 +333,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     env = dict(os.environ)
     domain = localhost_env(env)
+    # this process's own monitor node must join the same domain as the children
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        os.environ[key] = env[key]
     print(
         f"tvsmc run: {args.controller}, {args.duration:g} s "
         f"{'realtime' if args.realtime else 'lockstep'}, ROS_DOMAIN_ID={domain}, "
