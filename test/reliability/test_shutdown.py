@@ -21,7 +21,7 @@ def _start(out: Path, env: dict[str, str], *, group: bool) -> subprocess.Popen[s
     return subprocess.Popen(
         [*CLI, "run", "--duration", "600", "--out", str(out), "--no-plots", "--quiet",
          # a recorder on sim time never discovers the topics (its timers wait for a /clock
-         # that the lockstep plant only sends after start): see docs/RELIABILITY.md, D-REC-1
+         # that the lockstep plant only sends after start): see docs/RELIABILITY.md, D7
          "--set", "recorder.use_sim_time=false"],
         env=env,
         cwd=REPO,

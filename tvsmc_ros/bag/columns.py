@@ -30,6 +30,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import re
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -1173,6 +1174,7 @@ class _Recorder:
 
 _JOB: _Job | None = None
 """The job of the running pool, inherited by its forked workers."""
+_POOL_LOCK = threading.Lock()
 _WORKER: dict[str, object] = {}
 
 
@@ -1239,11 +1241,14 @@ def _run_parallel(job: _Job, n_workers: int) -> int:
     """Read the job's units with ``n_workers`` forked workers; the number of units done (the
     caller reads the rest serially: all of them when no pool could be started)."""
     global _JOB
+    if not _POOL_LOCK.acquire(blocking=False):  # another thread's pool owns _JOB: serial
+        return 0
     _JOB = job
     try:
         pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("fork"))
     except (OSError, ValueError, ImportError, NotImplementedError):
         _JOB = None
+        _POOL_LOCK.release()
         return 0
     pending: dict[int, Future[tuple[Calls, BagError | None] | None]] = {}
     todo = iter([i for i, u in enumerate(job.units) if u[1] is not None])
@@ -1274,6 +1279,7 @@ def _run_parallel(job: _Job, n_workers: int) -> int:
             fut.cancel()
         pool.shutdown(wait=True, cancel_futures=True)
         _JOB = None
+        _POOL_LOCK.release()
 
 
 def _replay_chunk(job: _Job, chunk: ChunkData) -> None:

@@ -150,6 +150,7 @@ class ControllerNode(Node):
         )
         self.period_ns = 0
         self.model = TwoLinkArm.nominal(gravity_form)
+        self._diag_labels = (f"gravity={gravity_form}",)
         if len(self.joint_names) != self.model.n_joints:
             raise ConfigError(
                 "joint_names", self.joint_names, f"must name {self.model.n_joints} joints"
@@ -353,7 +354,9 @@ class ControllerNode(Node):
             "rejected_inputs": float(self.rejected),
             "safe_hold": float(self._hold is not None),
         }
-        self._diag_pub.publish(diagnostics_bytes(state.t_ns, self.mode, self.joint_names, rows))
+        self._diag_pub.publish(
+            diagnostics_bytes(state.t_ns, self.mode, self.joint_names, rows, self._diag_labels)
+        )
 
     def _reference(self, q: np.ndarray, t_ns: int, realtime: bool) -> ReferenceSample | None:
         """The reference at ``t_ns``; realtime: a safe hold of ``q`` when /reference is stale.

@@ -358,9 +358,14 @@ def clock_bytes(t_ns: int) -> bytes:
 
 
 def diagnostics_bytes(
-    t_ns: int, mode: str, joints: Sequence[str], rows: dict[str, FloatArray | float]
+    t_ns: int,
+    mode: str,
+    joints: Sequence[str],
+    rows: dict[str, FloatArray | float],
+    labels: Sequence[str] = (),
 ) -> bytes:
-    """Bytes of :func:`diagnostics` (same layout)."""
+    """Bytes of :func:`diagnostics` (same layout); ``labels``: extra ``key=value`` size-1 dims
+    (e.g. ``gravity=printed``) after the ``controller=`` one."""
     n = len(joints)
     names = list(rows)
     data = np.empty((len(names), n))
@@ -372,6 +377,7 @@ def diagnostics_bytes(
         ("joints=" + ",".join(joints), n, n),
         (format_stamp_label(t_ns), 1, 1),
         (f"controller={mode}", 1, 1),
+        *((label, 1, 1) for label in labels),
     ]
     return cdr.encode_multiarray(dims, data.ravel())
 
