@@ -54,7 +54,12 @@ def write_params(
     """Write ``base`` with ``overrides`` ({node: {param: value}}, nested dicts merged) to path."""
     data = copy.deepcopy(load_params(base))
     for node, params in (overrides or {}).items():
-        section = data.setdefault(node, {}).setdefault("ros__parameters", {})
+        node_section = data.setdefault(node, {})
+        if not isinstance(node_section, dict) or not isinstance(
+            node_section.setdefault("ros__parameters", {}), dict
+        ):
+            raise ValueError(f"{base}: section {node!r} must be a mapping with ros__parameters")
+        section = node_section["ros__parameters"]
         _merge(section, params)
     out = Path(path)
     out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
@@ -154,6 +159,7 @@ class Graph:
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 start_new_session=self.isolate,
+                preexec_fn=_die_with_parent if self.isolate else None,
             )
         return self
 

@@ -151,10 +151,6 @@ def smooth_input(reports: Mapping[str, BagReport]) -> Claim:
     )
 
 
-def _ranking(table: Mapping[str, tuple[float, ...]], col: int) -> list[str]:
-    return sorted(table, key=lambda n: table[n][col])
-
-
 def ranking(window_reports: Mapping[str, BagReport], what: str) -> Claim:
     names = [n for n in ("atvsmc", "anftsmc", "aitsmc") if n in window_reports]
     key = f"{what}_ranking"
@@ -162,9 +158,10 @@ def ranking(window_reports: Mapping[str, BagReport], what: str) -> Claim:
         return Claim(key, f"{what.upper()} ranking ATVSMC < ANFTSMC < AITSMC", "not run", "")
     measured = {n: getattr(window_reports[n].metrics, what) for n in names}
     lines, same = [], True
+    base = 0 if what == "iae" else 2  # column of joint 1 in PAPER_TABLE1
     for j in range(2):
-        ours = _ranking({n: measured[n] for n in names}, j)
-        paper = _ranking({n: PAPER_TABLE1[n][(0 if what == "iae" else 2) + j] for n in names}, 0)
+        ours = sorted(names, key=lambda n, j=j: measured[n][j])
+        paper = sorted(names, key=lambda n, j=j: PAPER_TABLE1[n][base + j])
         same &= ours == paper
         lines.append(
             f"joint {j + 1}: measured {' < '.join(ours)} "

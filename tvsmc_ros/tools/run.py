@@ -33,7 +33,8 @@ from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.controllers import CONTROLLERS
 from tvsmc_ros.domain import localhost_env
 
-#: Topics of the experiment (what the recorder must be subscribed to before the plant starts).
+#: Topics of the experiment (what the recorder must be subscribed to before the plant starts);
+#: /clock exists in lockstep only.
 EXPERIMENT_TOPICS = (
     "/clock",
     "/joint_states",
@@ -41,6 +42,11 @@ EXPERIMENT_TOPICS = (
     "/effort_controller/commands",
     "/tvsmc/diagnostics",
 )
+
+
+def experiment_topics(realtime: bool) -> tuple[str, ...]:
+    """The topics recorded in this time mode."""
+    return tuple(t for t in EXPERIMENT_TOPICS if not (realtime and t == "/clock"))
 START_ORDER = ("recorder", "trajectory", "controller", "plant")
 
 
@@ -150,6 +156,7 @@ class _Monitor:
         from std_srvs.srv import Trigger
 
         self._rclpy = rclpy
+        self.topics = experiment_topics(realtime)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=["--ros-args", "--disable-rosout-logs"])
         self.node = rclpy.create_node(
@@ -185,7 +192,7 @@ class _Monitor:
 
     def recorder_ready(self) -> bool:
         """True when node 'recorder' subscribes every experiment topic."""
-        for topic in EXPERIMENT_TOPICS:
+        for topic in self.topics:
             infos = self.node.get_subscriptions_info_by_topic(topic)
             if not any(i.node_name == "recorder" for i in infos):
                 return False
@@ -315,21 +322,74 @@ def _analyse(args: argparse.Namespace, out: Path) -> int:
     return 0
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, (int, float)):
+        return "number"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, list):
+        if all(isinstance(v, str) for v in value) and value:
+            return "string list"
+        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            return "number list"
+        return "list"
+    if isinstance(value, dict):
+        return "mapping"
+    return type(value).__name__
+
+
+def _check_types(params_file: Path, reference: Path) -> None:
+    """Refuse (ConfigError) a parameter whose YAML type differs from the shipped default's.
+
+    The nodes would refuse it too, but only after starting; this says it in one line first.
+    """
+    from tvsmc_ros.graph import load_params
+
+    ref, got = load_params(reference), load_params(params_file)
+
+    def walk(r: Any, g: Any, where: str) -> None:
+        if isinstance(r, dict):
+            if not isinstance(g, dict):
+                raise ConfigError(where, g, "must be a mapping of parameters")
+            for key, value in g.items():
+                if key in r:
+                    walk(r[key], value, f"{where}.{key}" if where else str(key))
+            return
+        kr, kg = _kind(r), _kind(g)
+        if kr != kg and not (kr == "number list" and kg == "list" and not g):
+            raise ConfigError(where, g, f"must be a {kr} (like the default {r!r})")
+
+    walk(ref, got, "")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     out: Path = args.out or Path("runs") / time.strftime(f"%Y%m%d-%H%M%S_{args.controller}")
     if out.exists() and any(out.iterdir()):
         print(f"tvsmc run: {out} exists and is not empty; choose another --out", file=sys.stderr)
         return 2
+    from tvsmc_ros.graph import DEFAULT_PARAMS, write_params
+
     try:
         overrides = _overrides(args, out / "bag")
-        from tvsmc_ros.graph import DEFAULT_PARAMS, write_params
-
-        base = args.params or DEFAULT_PARAMS
+    except ConfigError as exc:
+        print(f"tvsmc run: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    base = args.params or DEFAULT_PARAMS
+    try:
         out.mkdir(parents=True, exist_ok=True)
-        params_file = write_params(out / "params.yaml", overrides, base=base)
-    except (ConfigError, OSError, ValueError) as exc:
-        print(f"tvsmc run: {exc}", file=sys.stderr)
+        params = write_params(out / "params.yaml.tmp", overrides, base=base)
+        _check_types(params, DEFAULT_PARAMS)
+        params_file = params.rename(out / "params.yaml")
+    except Exception as exc:  # noqa: BLE001 - YAML, type or I/O errors: one line, exit 2
+        (out / "params.yaml.tmp").unlink(missing_ok=True)
+        print(f"tvsmc run: bad params file {base}: {_one_line(exc)}", file=sys.stderr)
         return 2
     env = dict(os.environ)
     domain = localhost_env(env)
