@@ -90,7 +90,7 @@ def load_recording(bag: Path, topics: Sequence[str] | None) -> Recording:
         raise PlayError(str(exc)) from exc
     try:
         with open(path, "rb") as fh:
-            reader = make_reader(fh)
+            reader = make_reader(fh, validate_crcs=True)
             summary = reader.get_summary()
             if summary is None or summary.statistics is None:
                 raise PlayError(f"{path} has no summary (recorder killed?): run tvsmc recover")
@@ -112,7 +112,26 @@ def load_recording(bag: Path, topics: Sequence[str] | None) -> Recording:
         raise PlayError(f"cannot read {path}: {type(exc).__name__}: {exc}") from exc
     except Exception as exc:  # noqa: BLE001 - zstd/struct errors from a corrupted file
         raise PlayError(f"cannot read {path}: {type(exc).__name__}: {exc}") from exc
+    _check_decodable(messages, tracks)
     return Recording({t: tracks[t] for t in sorted(wanted)}, messages)
+
+
+def _check_decodable(messages: Sequence[tuple[int, str, bytes]], tracks: dict[str, Track]) -> None:
+    """Refuse a bag whose messages do not decode as their schema says (for the types this
+    package decodes: JointState, Float64MultiArray, JointTrajectory, Clock), before any of it
+    is published: a player must not put corrupt bytes on the wire."""
+    from tvsmc_ros.bag.columns import decode_message
+    from tvsmc_ros.bag.reader import BagError
+
+    supported = {"sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray",
+                 "trajectory_msgs/msg/JointTrajectory", "rosgraph_msgs/msg/Clock"}
+    for i, (_, topic, data) in enumerate(messages):
+        msg_type = tracks[topic].type
+        if msg_type in supported:
+            try:
+                decode_message(msg_type, data, f"{topic} message {i}")
+            except BagError as exc:
+                raise PlayError(f"corrupt message: {exc}") from None
 
 
 def _tracks(channels: Any, schemas: dict[int, Any]) -> dict[str, Track]:
