@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -180,6 +181,13 @@ class ControllerNode(Node):
         state_qos = LATEST_QOS if self.time_mode == "realtime" else STREAM_QOS
         self.create_subscription(JointState, "/joint_states", self._on_state, state_qos, raw=True)
         self.create_service(Trigger, "~/rearm", self._on_rearm)
+        self._state_at = -1.0  # monotonic time of the last well-formed state [s]
+        self._starved = False
+        if self.time_mode == "realtime":
+            # Steady-clock watchdog: says so when states stop, and commands zero torque itself
+            # (a ros2_control forward controller would otherwise hold the last command forever).
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(0.05, self._watchdog, clock=steady)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accept)
         self.get_logger().info(f"ready: mode {self.mode}, {self.time_mode}")
@@ -290,12 +298,30 @@ class ControllerNode(Node):
         self.refs.add(window)
         self._ref_at = time.monotonic()
 
+    def _watchdog(self) -> None:
+        """Realtime: no well-formed state for ``state_timeout`` s -> safe output (zero torque)."""
+        if self._state_at < 0 or time.monotonic() - self._state_at <= self.state_timeout:
+            return
+        if not self._starved:
+            self._starved = True
+            self._rearm = True
+            self._reject(
+                f"no joint state for more than {self.state_timeout * 1e3:.0f} ms: commanding "
+                "zero torque until states return (then re-arming)"
+            )
+        zero = np.zeros(self.model.n_joints)
+        self._cmd_pub.publish(self._commands.encode(self.get_clock().now().nanoseconds, zero))
+
     def _on_state(self, data: bytes) -> None:
         try:
             state = self._states.decode(data)
         except MessageError as exc:
             self._reject(f"joint state: {exc}")
             return
+        self._state_at = time.monotonic()
+        if self._starved:
+            self._starved = False
+            self.get_logger().info("joint states are back: re-arming from the current state")
         if self._last is not None and state.t_ns == self._last[0]:
             self._cmd_pub.publish(self._last[1])  # duplicate: cached answer, no recompute
             return

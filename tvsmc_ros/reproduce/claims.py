@@ -140,14 +140,26 @@ def smooth_input(reports: Mapping[str, BagReport]) -> Claim:
         return Claim("smooth_input", "ATVSMC torque smoother than ANFTSMC/AITSMC", "not run", "")
     ci = {n: reports[n].metrics.chattering_index for n in names}
     lines = [f"{n}: chattering index {_fmt(ci[n], 'N m/s')}" for n in names]
-    best = all(ci["atvsmc"][j] <= min(ci[n][j] for n in names) for j in range(len(ci["atvsmc"])))
+    joints = range(len(ci["atvsmc"]))
+    others = [n for n in names if n != "atvsmc"]
+    beaten = [n for n in others if all(ci["atvsmc"][j] <= ci[n][j] for j in joints)]
+    if len(beaten) == len(others):
+        verdict, reason = "reproduced", ""
+    elif beaten:
+        verdict = "reproduced in part"
+        reason = (
+            f"ATVSMC is smoother than {', '.join(beaten)} but not than "
+            f"{', '.join(n for n in others if n not in beaten)} on every joint"
+        )
+    else:
+        verdict, reason = "not reproduced", "every other controller has a lower index on a joint"
     return Claim(
         "smooth_input",
         "the proposed ATVSMC gives a smooth torque, with less switching than ANFTSMC and "
         "AITSMC (chattering index = total variation of tau per second)",
-        "reproduced" if best else "not reproduced",
+        verdict,
         "; ".join(lines),
-        "" if best else "another controller has a lower chattering index on a joint",
+        reason,
     )
 
 
