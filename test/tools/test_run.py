@@ -27,6 +27,24 @@ def _counts(bag: Path) -> dict[str, int]:
         return {c.topic: c.msgcount for c in reader.connections}
 
 
+def _distinct_stamps(bag: Path) -> dict[str, int]:
+    """Distinct sample stamps per topic (a lockstep resend repeats a stamp on the wire)."""
+    stamps: dict[str, set[object]] = {}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/joint_states":
+                key: object = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            elif conn.topic == "/clock":
+                key = (msg.clock.sec, msg.clock.nanosec)
+            elif conn.topic in ("/effort_controller/commands", "/tvsmc/diagnostics"):
+                key = next(d.label for d in msg.layout.dim if d.label.startswith("stamp="))
+            else:
+                continue
+            stamps.setdefault(conn.topic, set()).add(key)
+    return {t: len(v) for t, v in stamps.items()}
+
+
 def _leftovers(marker: Path) -> str:
     res = subprocess.run(["pgrep", "-af", str(marker)], capture_output=True, text=True)
     return "\n".join(ln for ln in res.stdout.splitlines() if "pgrep" not in ln)
@@ -59,13 +77,15 @@ def test_lockstep_bag_loses_nothing(lockstep_run: Run) -> None:
     out, res = lockstep_run
     assert res.returncode == 0, res.stderr
     counts = _counts(out / "bag")
+    distinct = _distinct_stamps(out / "bag")
     # 2 s at 1 kHz: the plant publishes samples t_0 .. t_N (N = 2000) and the controller
-    # answers every one of them (the answer to t_N is recorded, never applied).
+    # answers every one of them (the answer to t_N is recorded, never applied). Under load the
+    # plant may re-send an unanswered sample (same stamp): every stamp must be there, and
+    # nothing but re-sends may add to the count.
     n = 2000
-    assert counts["/joint_states"] == n + 1
-    assert counts["/clock"] == n + 1
-    assert counts["/effort_controller/commands"] == n + 1
-    assert counts["/tvsmc/diagnostics"] == n + 1
+    for topic in ("/joint_states", "/clock", "/effort_controller/commands", "/tvsmc/diagnostics"):
+        assert distinct[topic] == n + 1, (topic, distinct, counts)
+        assert counts[topic] >= n + 1
     assert counts["/reference"] >= 1
 
 

@@ -52,6 +52,10 @@ _UNCHUNKED_BATCH = 4096
 class BagError(Exception):
     """A bag cannot be read as asked; the message is one line naming the file and the cause."""
 
+    def __init__(self, message: object = "") -> None:
+        # one line whatever the cause's text (library messages can carry newlines)
+        super().__init__(" ".join(str(message).split()))
+
 
 @dataclass(frozen=True)
 class TopicInfo:

@@ -112,16 +112,29 @@ def spin_loop(
     ``poll`` runs after every ``spin_once`` (wall-clock work such as resends). Returns normally
     on ``KeyboardInterrupt`` and ``ExternalShutdownException`` (SIGINT: exit 0).
     """
+    stop: list[int] = []
+
+    def request_stop(signum: int, frame: object) -> None:
+        # A flag, not an exception: a KeyboardInterrupt raised inside a JIT-compiled kernel or
+        # a publish would surface as a SystemError half-way through a control step.
+        stop.append(signum)
+
+    old = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     executor.add_node(node)
     try:
-        while rclpy.ok() and not (done is not None and done()):
+        while rclpy.ok() and not stop and not (done is not None and done()):
             executor.spin_once(timeout_sec=timeout)
-            if poll is not None:
+            if poll is not None and not stop:
                 poll()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except SystemError as exc:  # an interrupt that still landed inside native code
+        if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            raise
     finally:
         executor.remove_node(node)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 #: Errors that mean "this node cannot start with these parameters": reported in one line.
