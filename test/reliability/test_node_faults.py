@@ -181,8 +181,12 @@ class TestRealtime:
         # commanding again; prescribed-time convergence is not expected from a large error
         # under τmax, so only safety is checked here
         states = {t: (q, dq) for t, q, dq, _ in rt.inj.seen.states}
-        t_arm, arm = rows[0]
-        q_arm = states[t_arm][0]
+        # the first rows may be a safe hold (e1 = 0 exactly) until a fresh reference window
+        # reaches the new process; the first tracking row must start from the fallen arm
+        tracking = [(t, r) for t, r in rows if r["safe_hold"][0] == 0.0]
+        assert tracking, "the restarted controller never left the safe hold"
+        t_arm, arm = tracking[0]
+        q_arm = states[t_arm][0] if t_arm in states else rt.inj.seen.states[-1][1]
         assert np.isfinite(arm["e1"]).all() and np.abs(arm["e1"]).max() > 0.0
         assert np.allclose(arm["z"], arm["z"])  # finite forcing term at the arm
         assert np.isfinite(q_arm).all()
