@@ -55,7 +55,7 @@ PUBLISHER = textwrap.dedent(
 
     if pk:
         clock(0)
-    time.sleep(0.3)
+    time.sleep(1.0)  # discovered by the writer is not yet matched by the reader
     t0 = time.monotonic()
     for k in range(n_msgs):
         if pk:

@@ -34,7 +34,7 @@ PUBLISHER = textwrap.dedent(
     pc = node.create_publisher(Float64MultiArray, "/effort_controller/commands", qos)
     while min(pj.get_subscription_count(), pc.get_subscription_count()) < 1:
         time.sleep(0.01)
-    time.sleep(0.2)
+    time.sleep(1.0)  # the reader must match the writer too (loaded machines)
     print("publishing", flush=True)
     t0 = time.monotonic()
     for k in range(n_msgs):

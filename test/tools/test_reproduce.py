@@ -17,7 +17,7 @@ def short_report(tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, st
                  ) -> tuple[Path, subprocess.CompletedProcess[str]]:
     out = tmp_path_factory.mktemp("reproduce")
     res = subprocess.run(
-        [sys.executable, "-m", "tvsmc_ros.tools.cli", "reproduce", "--short", "--duration", "1.5",
+        [sys.executable, "-m", "tvsmc_ros.tools.cli", "reproduce", "--short", "--duration", "2.5",
          "--out", str(out), "--jobs", "1"],
         env=ros_env, capture_output=True, text=True, timeout=600,
     )
