@@ -6,6 +6,7 @@ exclusive ``flock``), so parallel test sessions and ``tvsmc run`` on one machine
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Iterator
@@ -31,9 +32,22 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
 
 
-@pytest.fixture(scope="session")
-def ros_env() -> Iterator[dict[str, str]]:
-    """Environment for child processes that join this session's DDS domain on localhost."""
+@pytest.fixture(scope="module", autouse=True)
+def _module_domain() -> Iterator[None]:
+    """Each test module gets a DDS domain of its own (held to the end of the session, never
+    reused), so a process an earlier module left behind can never talk to a later module."""
+    old = os.environ.get("ROS_DOMAIN_ID")
+    # every id taken by other sessions: share the session's id
+    with contextlib.suppress(RuntimeError):
+        os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
+    yield
+    if old is not None:
+        os.environ["ROS_DOMAIN_ID"] = old
+
+
+@pytest.fixture(scope="module")
+def ros_env(_module_domain: None) -> Iterator[dict[str, str]]:
+    """Environment for child processes that join this module's DDS domain on localhost."""
     env = dict(os.environ)
     repo = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = os.pathsep.join(p for p in (repo, env.get("PYTHONPATH", "")) if p)
