@@ -175,7 +175,9 @@ class TestRealtime:
         assert ok, rt.all_logs()
         rows = rt.diags_after(t_restart)
         # armed afresh (the probe may match the new diagnostics publisher a few samples late)
-        assert rows[0][1]["t_manoeuvre"][0] <= 0.2, "the restarted controller did not arm afresh"
+        # (under load the probe was seen to match the new publisher ~1 s late: 2 s of slack; a
+        # manoeuvre not armed afresh would be as old as the whole run)
+        assert rows[0][1]["t_manoeuvre"][0] <= 2.0, "the restarted controller did not arm afresh"
         assert rows[0][1]["rejected_inputs"][0] <= 20.0  # a few stale states while starting
         # armed from the state it found (the arm fell freely meanwhile: zero torque), and
         # commanding again; prescribed-time convergence is not expected from a large error
