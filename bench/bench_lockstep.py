@@ -116,10 +116,13 @@ def ping_pong(round_trips: int) -> float:
     return rate
 
 
-def graph_rate(duration: float) -> float:
+def graph_rate(duration: float, clock_period: float | None = None) -> float:
     """Lockstep steps/s of the three-node graph over ``duration`` simulated seconds."""
+    plant: dict[str, float] = {"duration": duration}
+    if clock_period is not None:
+        plant["clock_period"] = clock_period
     with tempfile.TemporaryDirectory() as tmp:
-        params = write_params(Path(tmp) / "params.yaml", {"plant": {"duration": duration}})
+        params = write_params(Path(tmp) / "params.yaml", {"plant": plant})
         graph = Graph(params, log_dir=tmp).start()
         try:
             code = graph.wait("plant", timeout=120.0)
@@ -137,6 +140,12 @@ def main() -> int:
     ap.add_argument("--round-trips", type=int, default=3000)
     ap.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument(
+        "--clock-period",
+        type=float,
+        default=None,
+        help="plant clock_period [s] (default: params.yaml's, /clock every step)",
+    )
     ap.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.pong:
@@ -144,7 +153,7 @@ def main() -> int:
     raw, closed = [], []
     for i in range(args.repeat):
         raw.append(ping_pong(args.round_trips))
-        closed.append(graph_rate(args.duration))
+        closed.append(graph_rate(args.duration, args.clock_period))
         print(
             f"run {i + 1}: raw ping-pong {raw[-1]:8.0f} round trips/s | "
             f"lockstep graph {closed[-1]:8.0f} steps/s",

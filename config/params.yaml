@@ -12,6 +12,7 @@ plant:
       scale: 1.0
     integration_step: 0.0001     # RK4 step [s]; must divide control_period
     control_period: 0.001        # h [s]
+    clock_period: 0.001          # lockstep: /clock every this many simulated s (multiple of h)
     effort_limit: 50.0           # actuator clip [N m]
     joint_names: [joint1, joint2]
     initial_q: [1.0, 1.5]        # [rad]

@@ -10,7 +10,7 @@ from tvsmc_ros.graph import realtime_overrides
 
 from .ros_probe import Probe, logs, start_graph
 
-TRACK_S = 2.5  # s of realtime tracking before the reference is taken away
+AFTER_TF = 600  # tracking samples past tf to receive before the reference is taken away
 
 
 def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
@@ -21,10 +21,20 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     def held_rows() -> int:
         return sum(1 for d in list(probe.data.diags.values()) if d["safe_hold"][0] == 1.0)
 
+    def tracked_after_tf() -> int:
+        return sum(
+            1
+            for d in list(probe.data.diags.values())
+            if d["safe_hold"][0] == 0.0 and d["t_manoeuvre"][0] > d["tf"][0]
+        )
+
     try:
         assert probe.spin_until(lambda: len(probe.data.diags) > 0, timeout=30.0), logs(g)
-        # Let it track well past tf, then take the reference away.
-        probe.spin_until(lambda: False, timeout=TRACK_S)
+        # Let it track well past tf (a sample count, not a wall time: a loaded machine delivers
+        # fewer samples per second to the probe), then take the reference away.
+        assert probe.spin_until(lambda: tracked_after_tf() >= AFTER_TF, timeout=30.0), (
+            f"only {tracked_after_tf()} tracking samples past tf\n" + logs(g)
+        )
         g.procs["trajectory"].send_signal(signal.SIGINT)
         assert probe.spin_until(lambda: held_rows() >= 1300, timeout=10.0), (
             "no safe hold after the reference stopped\n" + logs(g)
@@ -37,9 +47,10 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     rows = [probe.data.diags[t] for t in stamps]
     tracking = [r for r in rows if r["safe_hold"][0] == 0.0]
     held = [r for r in rows if r["safe_hold"][0] == 1.0]
-    assert len(tracking) > 1000, f"only {len(tracking)} answered samples\n" + logs(g)
     after_tf = [np.max(np.abs(r["e1"])) for r in tracking if r["t_manoeuvre"][0] > r["tf"][0]]
-    assert len(after_tf) > 500
+    assert len(after_tf) >= AFTER_TF
+    # (The realtime graph runs from its start: samples before the probe matched are not seen,
+    # so nothing is asserted about the convergence phase before tf here.)
     assert max(after_tf) < 1e-2, f"|e1| after tf reaches {max(after_tf)}"
     # Realtime stamps are on the control grid (the plant aligns its start to a multiple of h).
     assert all(t % 1_000_000 == 0 for t in stamps)

@@ -201,7 +201,7 @@ def test_refuses_existing_output_and_bad_parameters(ros_env, tmp_path: Path) -> 
     for params in ([f"output:={bag}"], [f"output:={tmp_path / 'n'}", "flush_period:=0.0"]):
         rec = start_recorder(ros_env, *params)
         out, err = rec.communicate(timeout=30)
-        assert rec.returncode == 1
+        assert rec.returncode == 2  # cannot start (tvsmc_ros.nodes.process)
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert len(lines) == 1 and "refused" in lines[0], err
         assert "Traceback" not in err

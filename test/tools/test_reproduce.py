@@ -63,3 +63,34 @@ def test_refuses_non_empty_output(tmp_path: Path, ros_env: dict[str, str]) -> No
                           str(tmp_path)], env=ros_env, capture_output=True, text=True, timeout=60)
     assert res.returncode == 2
     assert "not empty" in res.stderr
+
+
+def test_a_failed_run_is_retried_and_each_attempt_kept(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The retry loop of _run_all with real child processes standing in for `tvsmc run`: "a"
+    fails once then succeeds, "b" always fails; attempts are moved aside, never lost."""
+    from types import SimpleNamespace
+
+    from tvsmc_ros.tools import reproduce
+
+    calls: dict[str, int] = {}
+
+    def launch(e: SimpleNamespace, out: Path, duration: float) -> subprocess.Popen[bytes]:
+        calls[e.name] = calls.get(e.name, 0) + 1
+        fail = e.name == "b" or calls[e.name] == 1
+        (out / "runs" / e.name).mkdir(parents=True)
+        log = open(out / "runs" / f"{e.name}.log", "wb")  # noqa: SIM115 - child owns it
+        code = f"print('attempt {calls[e.name]}'); raise SystemExit({1 if fail else 0})"
+        return subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=log)
+
+    monkeypatch.setattr(reproduce, "_launch", launch)
+    exps = [SimpleNamespace(name="a"), SimpleNamespace(name="b")]
+    failures, retried = reproduce._run_all(exps, tmp_path, 1.0, jobs=2, retries=1)  # type: ignore[arg-type]
+    assert calls == {"a": 2, "b": 2}
+    assert set(failures) == {"b"} and "attempt 2" in failures["b"]
+    assert set(retried) == {"a", "b"}
+    assert all(len(w) == 1 and "exit 1" in w[0] for w in retried.values())
+    runs = tmp_path / "runs"
+    assert (runs / "a.attempt1").is_dir() and (runs / "a").is_dir()
+    assert "attempt 1" in (runs / "a.attempt1.log").read_text()
+    assert "attempt 2" in (runs / "a.log").read_text()

@@ -57,7 +57,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -70,16 +69,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
-from tvsmc_ros.nodes.common import (
-    LATEST_QOS,
-    REFERENCE_QOS,
-    STARTUP_ERRORS,
-    STREAM_QOS,
-    make_executor,
-    params_file_problem,
-    spin_loop,
-    startup_failure,
-)
+from tvsmc_ros.nodes.common import LATEST_QOS, REFERENCE_QOS, STREAM_QOS
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
     MessageError,
@@ -88,6 +78,7 @@ from tvsmc_ros.nodes.messages import (
     diagnostics_bytes,
 )
 from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config, values_of
+from tvsmc_ros.nodes.process import run_node
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
 
 TIME_MODES = ("lockstep", "realtime")
@@ -416,28 +407,8 @@ class ControllerNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the ``controller`` executable (ros2/demos style; 0 on SIGINT)."""
-    node: ControllerNode | None = None
-    code = 0
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem is not None:
-        print(f"controller: cannot start: {problem}", file=sys.stderr, flush=True)
-        return 2
-    try:
-        rclpy.init(args=list(args) if args is not None else None)
-        node = ControllerNode()
-        spin_loop(node, make_executor(), timeout=0.05)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except STARTUP_ERRORS as exc:
-        if node is not None:  # the node was running: not a startup problem
-            raise
-        code = startup_failure("controller", exc)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Entry point of the ``controller`` executable (exit codes: :mod:`..process`)."""
+    return run_node("controller", ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -51,18 +51,10 @@ from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import to_ns
-from tvsmc_ros.nodes.common import (
-    CLOCK_QOS,
-    LATEST_QOS,
-    STARTUP_ERRORS,
-    STREAM_QOS,
-    make_executor,
-    params_file_problem,
-    spin_loop,
-    startup_failure,
-)
+from tvsmc_ros.nodes.common import CLOCK_QOS, LATEST_QOS, STREAM_QOS, make_executor
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare
+from tvsmc_ros.nodes.process import run_node, spin_loop
 
 TIME_MODES = ("lockstep", "realtime")
 _WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
@@ -163,7 +155,19 @@ class PlantNode(Node):
                 self, "resend_timeout", 0.5, "lockstep: re-send an unanswered sample after [wall s]"
             ),
         )
+        clock_period = positive(
+            "clock_period",
+            declare(
+                self,
+                "clock_period",
+                period,
+                "lockstep: /clock every this many simulated seconds (a multiple of h) [s]",
+            ),
+        )
         self.period_ns = to_ns(period)
+        self.clock_every = to_ns(clock_period) // self.period_ns
+        if self.clock_every < 1 or self.clock_every * self.period_ns != to_ns(clock_period):
+            raise ConfigError("clock_period", clock_period, "must be a multiple of control_period")
         step_ns = to_ns(step)
         if self.period_ns % step_ns != 0:
             raise ConfigError("integration_step", step, "must divide control_period")
@@ -203,11 +207,15 @@ class PlantNode(Node):
 
     # --- publishing --------------------------------------------------------------------------
 
-    def _publish_sample(self, t_ns: int) -> None:
-        if self._clock_pub is not None:
-            self._clock_pub.publish(clock_bytes(t_ns))
+    def _publish_sample(self, t_ns: int, final: bool = False) -> None:
+        # The state first: it is what the controller waits for; /clock (best effort, every
+        # ``clock_every`` steps) goes out while the controller computes.
         self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
         self._sent_at = time.monotonic()
+        if self._clock_pub is not None and (
+            final or (t_ns // self.period_ns) % self.clock_every == 0
+        ):
+            self._clock_pub.publish(clock_bytes(t_ns))
 
     # --- lockstep ----------------------------------------------------------------------------
 
@@ -273,7 +281,7 @@ class PlantNode(Node):
         self.effort = self.plant.advance(t_k, self.period_ns, tau)
         self.k += 1
         if self.n_steps and self.k >= self.n_steps:
-            self._publish_sample(self.k * self.period_ns)
+            self._publish_sample(self.k * self.period_ns, final=True)
             self._finish()
             return
         self._publish_sample(self.k * self.period_ns)
@@ -339,47 +347,31 @@ class PlantNode(Node):
         self._published_ns = t_ns
         self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
 
-    def stop(self) -> None:
-        """Stop the realtime loop thread (if any)."""
+    def close(self) -> None:
+        """Stop the realtime loop thread (if any); called by ``run_node`` before destroy."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
 
 
+def _spin(plant: PlantNode) -> None:
+    """Run until the last step (``exit_on_done``) or a stop signal; after the last step, spin
+    0.5 s more so that the reliable writers deliver the final samples."""
+    spin_loop(
+        plant,
+        make_executor(),
+        poll=plant.poll,
+        done=lambda: plant.done and plant.exit_on_done,
+        timeout=0.005,
+    )
+    if plant.done:
+        linger = time.monotonic() + 0.5
+        spin_loop(plant, make_executor(), done=lambda: time.monotonic() > linger)
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the ``plant`` executable (ros2/demos style; 0 on SIGINT)."""
-    node: PlantNode | None = None
-    code = 0
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem is not None:
-        print(f"plant: cannot start: {problem}", file=sys.stderr, flush=True)
-        return 2
-    try:
-        rclpy.init(args=list(args) if args is not None else None)
-        node = PlantNode()
-        plant = node
-        spin_loop(
-            plant,
-            make_executor(),
-            poll=plant.poll,
-            done=lambda: plant.done and plant.exit_on_done,
-            timeout=0.005,
-        )
-        if plant.done:
-            linger = time.monotonic() + 0.5  # let reliable writers deliver the last samples
-            spin_loop(plant, make_executor(), done=lambda: time.monotonic() > linger)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except STARTUP_ERRORS as exc:
-        if node is not None:  # the node was running: not a startup problem
-            raise
-        code = startup_failure("plant", exc)
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Entry point of the ``plant`` executable (exit codes: :mod:`..process`)."""
+    return run_node("plant", PlantNode, args, spin=_spin)
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -51,7 +52,12 @@ from tvsmc_ros.bag.metadata import OfferedQos
 from tvsmc_ros.bag.schemas import SchemaError
 from tvsmc_ros.bag.writer import BagWriteError, BagWriter
 from tvsmc_ros.core.config import ConfigError
-from tvsmc_ros.nodes.common import EXECUTORS, run_node
+from tvsmc_ros.nodes.common import make_executor
+from tvsmc_ros.nodes.process import run_node, spin_loop
+
+#: ``executor`` parameter: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor
+#: (which also hands the recorder each message's source timestamp and sequence number).
+EXECUTORS = ("events", "single")
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 
@@ -233,9 +239,18 @@ class Recorder(Node):
         )
 
 
+def _spin(recorder: Recorder) -> None:
+    executor = (
+        make_executor()
+        if recorder.executor_kind == "events"
+        else rclpy.executors.SingleThreadedExecutor()
+    )
+    spin_loop(recorder, executor, timeout=0.1)
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the ``recorder`` executable."""
-    return run_node(Recorder, args)
+    """Entry point of the ``recorder`` executable (exit codes: :mod:`..process`)."""
+    return run_node("recorder", Recorder, args, spin=_spin)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
@@ -35,18 +34,10 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.core.trajectories import PROFILES, make_reference
-from tvsmc_ros.nodes.common import (
-    CLOCK_QOS,
-    REFERENCE_QOS,
-    STARTUP_ERRORS,
-    make_executor,
-    params_file_problem,
-    spin_loop,
-    startup_failure,
-    time_to_ns,
-)
+from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_QOS, time_to_ns
 from tvsmc_ros.nodes.messages import reference_bytes
 from tvsmc_ros.nodes.params import declare
+from tvsmc_ros.nodes.process import run_node
 
 TIME_MODES = ("lockstep", "realtime")
 
@@ -152,28 +143,8 @@ class TrajectoryNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the ``trajectory`` executable (ros2/demos style; 0 on SIGINT)."""
-    node: TrajectoryNode | None = None
-    code = 0
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem is not None:
-        print(f"trajectory: cannot start: {problem}", file=sys.stderr, flush=True)
-        return 2
-    try:
-        rclpy.init(args=list(args) if args is not None else None)
-        node = TrajectoryNode()
-        spin_loop(node, make_executor(), timeout=0.05)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except STARTUP_ERRORS as exc:
-        if node is not None:  # the node was running: not a startup problem
-            raise
-        code = startup_failure("trajectory", exc)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Entry point of the ``trajectory`` executable (exit codes: :mod:`..process`)."""
+    return run_node("trajectory", TrajectoryNode, args)
 
 
 if __name__ == "__main__":

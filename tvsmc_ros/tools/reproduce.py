@@ -40,6 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=max(1, (os.cpu_count() or 2) // 2),
         help="runs in parallel (each is 4 processes)",
     )
+    p.add_argument(
+        "--retries",
+        type=int,
+        default=1,
+        help="restart a failed run this many times (each attempt's folder and log are kept "
+        "as runs/<name>.attempt<k>; the report lists every retry and why)",
+    )
     p.add_argument("--no-plots", action="store_true")
     return p
 
@@ -69,13 +76,31 @@ def _launch(e: Experiment, out: Path, duration: float) -> subprocess.Popen[bytes
     )
 
 
-def _run_all(exps: Sequence[Experiment], out: Path, duration: float, jobs: int) -> dict[str, str]:
-    """Run every experiment; returns name -> failure message for those that failed."""
+def _keep_attempt(out: Path, name: str, attempt: int) -> None:
+    """Move a failed attempt's folder and log aside (runs/<name>.attempt<k>[.log])."""
+    runs = out / "runs"
+    for src, dst in (
+        (runs / name, runs / f"{name}.attempt{attempt}"),
+        (runs / f"{name}.log", runs / f"{name}.attempt{attempt}.log"),
+    ):
+        if src.exists():
+            src.rename(dst)
+
+
+def _run_all(
+    exps: Sequence[Experiment], out: Path, duration: float, jobs: int, retries: int = 0
+) -> tuple[dict[str, str], dict[str, list[str]]]:
+    """Run every experiment, restarting a failed one up to ``retries`` times.
+
+    Returns (name -> failure message of the last attempt, for those that never succeeded;
+    name -> failure messages of the attempts that were retried)."""
     from rich.progress import Progress
 
     pending = list(exps)
+    by_name = {e.name: e for e in exps}
     running: dict[str, subprocess.Popen[bytes]] = {}
     failures: dict[str, str] = {}
+    retried: dict[str, list[str]] = {}
     stop = [False]
 
     def on_signal(signum: int, frame: object) -> None:
@@ -95,12 +120,27 @@ def _run_all(exps: Sequence[Experiment], out: Path, duration: float, jobs: int) 
                     if code is None:
                         continue
                     del running[name]
-                    progress.advance(task)
                     if code != 0:
                         tail = (out / "runs" / f"{name}.log").read_text(errors="replace")
-                        failures[name] = f"exit {code}: " + " ".join(tail.strip().splitlines()[-3:])
-                        progress.console.print(f"[red]{name} FAILED[/red] ({failures[name]})")
+                        why = f"exit {code}: " + " ".join(tail.strip().splitlines()[-3:])
+                        attempts = retried.setdefault(name, [])
+                        if len(attempts) < retries and not stop[0]:
+                            attempts.append(why)
+                            _keep_attempt(out, name, len(attempts))
+                            pending.insert(0, by_name[name])
+                            progress.console.print(
+                                f"[yellow]{name} failed, retrying[/yellow] ({why})"
+                            )
+                            continue
+                        if not attempts:
+                            del retried[name]
+                        progress.advance(task)
+                        failures[name] = why
+                        progress.console.print(f"[red]{name} FAILED[/red] ({why})")
                     else:
+                        progress.advance(task)
+                        if not retried.get(name):
+                            retried.pop(name, None)
                         progress.console.print(f"finished {name}")
                 time.sleep(0.2)
     finally:
@@ -115,7 +155,7 @@ def _run_all(exps: Sequence[Experiment], out: Path, duration: float, jobs: int) 
         signal.signal(signal.SIGINT, old)
     for e in pending:
         failures[e.name] = "not started (interrupted)"
-    return failures
+    return failures, retried
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -133,8 +173,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         full = {e.name: e for e in suite(short=False)} | {e.name: e for e in exps}
         exps = [full[n] for n in args.only]
     duration = args.duration if args.duration is not None else (3.0 if args.short else 10.0)
-    if not duration > 0 or args.jobs < 1:
-        print("tvsmc reproduce: --duration must be > 0 and --jobs >= 1", file=sys.stderr)
+    if not duration > 0 or args.jobs < 1 or args.retries < 0:
+        print(
+            "tvsmc reproduce: --duration must be > 0, --jobs >= 1 and --retries >= 0",
+            file=sys.stderr,
+        )
         return 2
     out: Path = args.out
     if (out / "runs").exists() and any((out / "runs").iterdir()):
@@ -145,8 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
-    failures = _run_all(exps, out, duration, args.jobs)
-    return _report(args, exps, out, duration, failures, time.monotonic() - t_start)
+    failures, retried = _run_all(exps, out, duration, args.jobs, args.retries)
+    return _report(args, exps, out, duration, failures, time.monotonic() - t_start, retried)
 
 
 def _report(
@@ -156,6 +199,7 @@ def _report(
     duration: float,
     failures: dict[str, str],
     wall: float,
+    retried: dict[str, list[str]] | None = None,
 ) -> int:
     from tvsmc_ros import __version__
     from tvsmc_ros.analysis.report import analyze_bag
@@ -198,6 +242,13 @@ def _report(
         "runs": f"{len(reports)} of {len(exps)} succeeded, {duration:g} s simulated each, "
         f"{wall:.0f} s wall, {args.jobs} in parallel",
     }
+    retried = retried or {}
+    if retried:
+        header["retried"] = "; ".join(
+            f"{n} ({len(w)}x; attempt {i + 1}: {m})"
+            for n, w in sorted(retried.items())
+            for i, m in enumerate(w)
+        )
     text = render(out, exps, reports, tf_window, claims, failures, figures, header)
     (out / "REPORT.md").write_text(text, encoding="utf-8")
     (out / "report.json").write_text(
@@ -205,6 +256,7 @@ def _report(
             {
                 "claims": [c.__dict__ for c in claims],
                 "failures": failures,
+                "retried": retried,
                 "runs": {n: r.to_dict() for n, r in reports.items()},
                 "table1_window": {n: r.to_dict() for n, r in tf_window.items()},
             },

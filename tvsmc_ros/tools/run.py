@@ -296,8 +296,22 @@ def _run_graph(
     if failure is not None:
         raise RunError(failure)
     if bad:
-        details = "\n".join(f"  {n}: exit {c}\n{_tail(graph, n)}" for n, c in bad.items())
+        details = "\n".join(_stop_failure(graph, n, c) for n, c in bad.items())
         raise RunError(f"nodes did not stop cleanly:\n{details}")
+
+
+def _stop_failure(graph: Any, name: str, code: int) -> str:
+    """One node's line of the "did not stop cleanly" message, naming a missed stop deadline."""
+    from tvsmc_ros.nodes.process import STOP_DEADLINE_S
+
+    log = graph.log(name)
+    if code == 1 and "Timeout (" in log:  # faulthandler's dump (tvsmc_ros.nodes.process)
+        path = graph.log_dir / f"{name}.log"
+        return (
+            f"  {name}: did not finish its teardown within {STOP_DEADLINE_S:g} s of the stop "
+            f"signal; the stack of every thread is in {path}\n{_tail(graph, name, 40)}"
+        )
+    return f"  {name}: exit {code}\n{_tail(graph, name)}"
 
 
 def _check_alive(graph: Any, expect_running: Sequence[str]) -> None:

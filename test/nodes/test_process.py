@@ -1,0 +1,74 @@
+"""The stop deadline of :mod:`tvsmc_ros.nodes.process`: a process that does not finish within
+the deadline after SIGINT dumps its stacks and exits 1, even when the main thread never runs a
+Python signal handler (blocked in a lock, as a middleware teardown would be)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+STUCK = textwrap.dedent(
+    """
+    import signal, sys, threading
+    from tvsmc_ros.nodes.process import StopDeadline
+
+    deadline = StopDeadline(deadline_s={deadline})
+    signal.signal(signal.SIGINT, lambda *a: None)  # the stop request is "noticed" ...
+
+    def stuck_in_teardown():
+        lock = threading.Lock()
+        lock.acquire()
+        print("ready", flush=True)
+        lock.acquire()  # ... but the main thread never gets out of here
+
+    {body}
+    """
+)
+
+
+def _start(body: str, deadline: float) -> subprocess.Popen[str]:
+    code = STUCK.format(deadline=deadline, body=body)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "ready", proc.stderr.read() if proc.stderr else ""
+    return proc
+
+
+def test_a_stuck_process_dumps_its_stacks_and_exits_1_after_the_deadline() -> None:
+    proc = _start("stuck_in_teardown()", deadline=1.0)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=20.0)
+    finally:
+        proc.kill()
+    elapsed = time.monotonic() - t0
+    assert proc.returncode == 1, err
+    assert 0.9 <= elapsed < 10.0, elapsed
+    assert "Timeout" in err and "stuck_in_teardown" in err, err  # faulthandler's dump
+
+
+def test_no_signal_no_deadline() -> None:
+    proc = _start("stuck_in_teardown()", deadline=0.5)
+    with pytest.raises(subprocess.TimeoutExpired):
+        proc.wait(timeout=2.0)  # without a stop request nothing is armed
+    proc.kill()
+    proc.communicate()
+
+
+def test_close_restores_the_previous_wakeup_fd() -> None:
+    from tvsmc_ros.nodes.process import StopDeadline
+
+    before = signal.set_wakeup_fd(-1)
+    signal.set_wakeup_fd(before)
+    d = StopDeadline(deadline_s=60.0)
+    d.close()
+    assert signal.set_wakeup_fd(before) == before
+    assert not d.armed.is_set()
