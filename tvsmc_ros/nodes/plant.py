@@ -12,10 +12,11 @@ lockstep
     the JointState (t_k) and ``/clock`` (t_k; only every ``clock_period`` simulated seconds,
     default every step, and always with the final sample), waits for the command whose stamp
     label equals t_k (others are ignored, never matched by arrival order), applies it over
-    [t_k, t_k + h) and repeats. The same sample is re-sent every ``resend_timeout`` wall seconds while no
-    answer arrives. With ``duration`` > 0 it stops after N = duration/h steps, publishes the
-    final state at t_N and, when ``exit_on_done``, exits 0. This is exactly the loop of
-    :func:`tvsmc_ros.core.simulation.simulate`, so both give bit-identical trajectories.
+    [t_k, t_k + h) and repeats. The same sample is re-sent every ``resend_timeout`` wall
+    seconds while no answer arrives. With ``duration`` > 0 it stops after N = duration/h
+    steps, publishes the final state at t_N and, when ``exit_on_done``, exits 0. This is
+    exactly the loop of :func:`tvsmc_ros.core.simulation.simulate`, so both give
+    bit-identical trajectories.
 realtime
     A dedicated loop thread integrates on the wall clock: sample k is due at
     start + k h (absolute-deadline sleeping on CLOCK_MONOTONIC, timer slack lowered to 1 µs);
