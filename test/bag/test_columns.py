@@ -382,3 +382,24 @@ def test_out_of_order_reference_windows_parallel_equals_serial(
     monkeypatch.setattr(columns_mod._TrajectorySink, "can_take", spy)
     _assert_identical(serial, _read(path, workers=2))
     assert any(refused)
+
+
+def test_prefetch_keeps_bag_order_and_surfaces_errors_in_place(monkeypatch) -> None:
+    """The serial path's read-ahead thread: chunks come out in unit order, and an error while
+    loading unit k is raised after the chunks of units < k have been handed out."""
+    from tvsmc_ros.bag import columns
+
+    def load(bag: object, unit: tuple[int, tuple[int, ...], int], wanted: list[str]):
+        if unit[0] == 5:
+            raise columns.BagError("unit 5 is corrupt")
+        yield from (f"u{unit[0]}c{k}" for k in unit[1])
+
+    monkeypatch.setattr(columns, "_load", load)
+    units = [(i, (0, 1), 0) for i in range(8)]
+    got: list[str] = []
+    with pytest.raises(columns.BagError, match="unit 5"):
+        for chunk in columns._prefetched(None, units, []):  # type: ignore[arg-type]
+            got.append(chunk)  # type: ignore[arg-type]
+    assert got == [f"u{i}c{k}" for i in range(5) for k in (0, 1)]
+    ok = [(i, (0,), 0) for i in range(4) if i != 5]
+    assert list(columns._prefetched(None, ok, [])) == [f"u{i}c0" for i in range(4)]  # type: ignore[arg-type]

@@ -31,8 +31,9 @@ import multiprocessing
 import os
 import re
 import threading
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -1068,14 +1069,13 @@ def read_columns(
     caches: dict[str, dict[int, object]] = {topic: {} for topic in sinks}
     n_workers = _worker_count(workers, job)
     done = _run_parallel(job, n_workers) if n_workers > 1 else 0
-    for unit in job.units[done:]:
-        for chunk in _load(bag, unit, list(sinks)):
-            for topic, spans in chunk.spans.items():
-                sink = sinks[topic]
-                where = f"{chunk.where} {topic}"
-                decode_spans(topics[topic], chunk.buf, spans, where, sink, caches[topic])
-                if isinstance(sink, _TrajectorySink):
-                    sink.flush()
+    for chunk in _prefetched(bag, job.units[done:], list(sinks)):
+        for topic, spans in chunk.spans.items():
+            sink = sinks[topic]
+            where = f"{chunk.where} {topic}"
+            decode_spans(topics[topic], chunk.buf, spans, where, sink, caches[topic])
+            if isinstance(sink, _TrajectorySink):
+                sink.flush()
     return {topic: sink.finish() for topic, sink in sinks.items()}
 
 
@@ -1132,6 +1132,34 @@ def _load(bag: Bag, unit: Unit, wanted: list[str]) -> Iterator[ChunkData]:
         yield from bag.unchunked(fn, wanted)
         return
     yield _merge_chunks([bag.read_chunk(fn, k, wanted) for k in chunk_nos])
+
+
+PREFETCH = 2
+"""Batches read and decompressed ahead of the decoding on the serial path (a thread)."""
+
+
+def _prefetched(bag: Bag, units: Sequence[Unit], wanted: list[str]) -> Iterator[ChunkData]:
+    """The chunks of ``units`` in order; a helper thread reads and decompresses up to
+    :data:`PREFETCH` batches ahead while the caller decodes (zstd and the large numpy
+    gathers release the GIL, so both run at once on two CPUs). The thread is the only reader
+    of the file while this runs; an error surfaces here, in bag order."""
+    if len(units) < 2:
+        for unit in units:
+            yield from _load(bag, unit, wanted)
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bag_prefetch") as pool:
+        pending: deque[Future[list[ChunkData]]] = deque()
+        todo = iter(units)
+        try:
+            for unit in todo:
+                pending.append(pool.submit(lambda u: list(_load(bag, u, wanted)), unit))
+                if len(pending) > PREFETCH:
+                    yield from pending.popleft().result()
+            while pending:
+                yield from pending.popleft().result()
+        finally:
+            for f in pending:
+                f.cancel()
 
 
 def _worker_count(workers: int | None, job: _Job) -> int:
