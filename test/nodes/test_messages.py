@@ -16,6 +16,7 @@ from tvsmc_ros.nodes import cdr
 from tvsmc_ros.nodes.common import ns_to_time
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
+    DiagnosticsCodec,
     MessageError,
     ReferenceWindow,
     StateCodec,
@@ -110,6 +111,20 @@ def test_clock_and_diagnostics_bytes_match_rclpy():
     t_ns, back = read_diagnostics(ours)
     assert t_ns == 42 and back["tf"].tolist() == [1.0, 1.0]
     assert ours.layout.dim[0].stride == 6 and ours.layout.dim[3].label == "controller=atvsmc"
+
+
+@pytest.mark.parametrize("labels", [(), ("gravity=printed",), ("gravity=physical", "x=1")])
+def test_diagnostics_codec_gives_the_bytes_of_diagnostics_bytes(labels):
+    """The controller's cached-template encoder, across stamp label lengths (lockstep 0 s to
+    realtime epochs), modes and field sets: byte-identical to the reference encoder."""
+    codec = DiagnosticsCodec(NAMES)
+    field_sets = [("e1", "e2", "tf"), ("e1", "d_hat", "saturated", "t_manoeuvre")]
+    for stamp in (0, 42, 999_999_999, 1_000_000_000, 12_345_678_901, 1_797_280_545_179_897_252):
+        for mode in ("rtvsmc", "atvsmc"):
+            for fields in field_sets:
+                rows = {f: RNG.normal(size=2) if f != "tf" else 1.5 for f in fields}
+                want = diagnostics_bytes(stamp, mode, NAMES, rows, labels)
+                assert codec.encode(stamp, mode, rows, labels) == want
 
 
 @pytest.mark.parametrize("points", [1, 2, 3, 200])

@@ -319,6 +319,55 @@ class FixedCommand:
         return label, np.array(v[12:], dtype=np.float64)
 
 
+class MultiArrayTemplate:
+    """Float64MultiArray bytes of a fixed layout in which one dim label changes per message
+    (a ``stamp=`` label): the bytes are built once per label length, then each message is
+    a copy with the label and the data written at their offsets (same bytes as
+    :func:`encode_multiarray`)."""
+
+    def __init__(self, dims: Sequence[tuple[str, int, int]], vary: int, n_data: int) -> None:
+        self.dims = list(dims)
+        self.vary = vary
+        self.n_data = n_data
+        self._cache: dict[int, tuple[bytes, int, int]] = {}
+
+    def _template(self, label_len: int) -> tuple[bytes, int, int]:
+        tpl = self._cache.get(label_len)
+        if tpl is None:
+            w = Writer()
+            w.u32(len(self.dims))
+            label_at = -1
+            for i, (label, size, stride) in enumerate(self.dims):
+                raw = b"#" * label_len if i == self.vary else label.encode("utf-8")
+                w.u32(len(raw) + 1)
+                if i == self.vary:
+                    label_at = len(w.buf)
+                w.buf += raw + b"\x00"
+                w.u32(size)
+                w.u32(stride)
+            w.u32(0)  # data_offset
+            w.u32(self.n_data)
+            if self.n_data:
+                w._align(8)
+            data_at = len(w.buf)
+            w.buf += bytes(8 * self.n_data)
+            tpl = (bytes(w.buf), label_at, data_at)
+            self._cache[label_len] = tpl
+        return tpl
+
+    def encode(self, label: str, data: FloatArray) -> bytes:
+        """Bytes with dim ``vary`` labelled ``label`` (ASCII) and ``data`` (n_data values)."""
+        raw = label.encode("ascii")
+        values = np.ascontiguousarray(data, dtype="<f8").reshape(-1)
+        if values.size != self.n_data:
+            raise CdrError(f"{values.size} values for a layout of {self.n_data}")
+        tpl, label_at, data_at = self._template(len(raw))
+        buf = bytearray(tpl)
+        buf[label_at : label_at + len(raw)] = raw
+        buf[data_at:] = values.tobytes()
+        return bytes(buf)
+
+
 def _point_dtype(n: int) -> np.dtype:
     """One JointTrajectoryPoint of n joints (empty effort) starting 4 mod 8 past the header."""
     return np.dtype(

@@ -72,10 +72,10 @@ from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.nodes.common import LATEST_QOS, REFERENCE_QOS, STREAM_QOS
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
+    DiagnosticsCodec,
     MessageError,
     ReferenceWindow,
     StateCodec,
-    diagnostics_bytes,
 )
 from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config, values_of
 from tvsmc_ros.nodes.process import run_node
@@ -169,6 +169,7 @@ class ControllerNode(Node):
         )
         self._states = StateCodec(self.joint_names)
         self._commands = CommandCodec(self.model.n_joints)
+        self._diagnostics = DiagnosticsCodec(self.joint_names)
         state_qos = LATEST_QOS if self.time_mode == "realtime" else STREAM_QOS
         self.create_subscription(JointState, "/joint_states", self._on_state, state_qos, raw=True)
         self.create_service(Trigger, "~/rearm", self._on_rearm)
@@ -372,7 +373,7 @@ class ControllerNode(Node):
             "safe_hold": float(self._hold is not None),
         }
         self._diag_pub.publish(
-            diagnostics_bytes(state.t_ns, self.mode, self.joint_names, rows, self._diag_labels)
+            self._diagnostics.encode(state.t_ns, self.mode, rows, self._diag_labels)
         )
 
     def _reference(self, q: np.ndarray, t_ns: int, realtime: bool) -> ReferenceSample | None:

@@ -382,6 +382,45 @@ def diagnostics_bytes(
     return cdr.encode_multiarray(dims, data.ravel())
 
 
+class DiagnosticsCodec:
+    """:func:`diagnostics_bytes` for the controller's hot path: one
+    :class:`~tvsmc_ros.nodes.cdr.MultiArrayTemplate` per (mode, fields, labels), so each
+    message is a template copy with the stamp label and the values written in (the same
+    bytes; about 10x cheaper than building the layout every step)."""
+
+    def __init__(self, joints: Sequence[str]) -> None:
+        self.joints = list(joints)
+        self._templates: dict[tuple[object, ...], cdr.MultiArrayTemplate] = {}
+
+    def encode(
+        self,
+        t_ns: int,
+        mode: str,
+        rows: dict[str, FloatArray | float],
+        labels: Sequence[str] = (),
+    ) -> bytes:
+        """Bytes of the diagnostics sample at ``t_ns`` [ns] (see :func:`diagnostics_bytes`)."""
+        names = tuple(rows)
+        key = (mode, names, tuple(labels))
+        tpl = self._templates.get(key)
+        n = len(self.joints)
+        if tpl is None:
+            f = len(names)
+            dims = [
+                ("fields=" + ",".join(names), f, f * n),
+                ("joints=" + ",".join(self.joints), n, n),
+                ("stamp=", 1, 1),  # varies: the template's label slot
+                (f"controller={mode}", 1, 1),
+                *((label, 1, 1) for label in labels),
+            ]
+            tpl = cdr.MultiArrayTemplate(dims, vary=2, n_data=f * n)
+            self._templates[key] = tpl
+        data = np.empty((len(names), n))
+        for i, name in enumerate(names):
+            data[i] = rows[name]
+        return tpl.encode(format_stamp_label(t_ns), data)
+
+
 def reference_bytes(
     t0_ns: int,
     period_ns: int,
