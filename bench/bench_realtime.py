@@ -111,6 +111,12 @@ def show(name: str, s: dict[str, float]) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument(
+        "--priority",
+        type=int,
+        default=0,
+        help="realtime_priority of the plant loop and the controller (SCHED_FIFO; 0: off)",
+    )
     ap.add_argument("--timer-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.timer_child:
@@ -125,7 +131,11 @@ def main() -> int:
         child.wait(10)
     with tempfile.TemporaryDirectory() as tmp:
         params = write_params(
-            Path(tmp) / "params.yaml", realtime_overrides(plant={"duration": args.seconds + 30.0})
+            Path(tmp) / "params.yaml",
+            realtime_overrides(
+                plant={"duration": args.seconds + 30.0, "realtime_priority": args.priority},
+                controller={"realtime_priority": args.priority},
+            ),
         )
         graph = Graph(params, log_dir=tmp).start()
         try:

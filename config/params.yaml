@@ -22,6 +22,7 @@ plant:
     wait_for_start: false        # true: step 0 only after a /plant/start (std_srvs/Trigger) call
     command_timeout: 0.05        # realtime: zero torque when the held command is older [s]
     resend_timeout: 0.5          # lockstep: re-send an unanswered sample after [wall s]
+    realtime_priority: 0         # realtime: SCHED_FIFO priority of the loop thread (0: off)
 
 trajectory:
   ros__parameters:
@@ -52,6 +53,7 @@ controller:
     gravity_form: printed
     joint_names: [joint1, joint2]
     state_timeout: 0.02          # realtime staleness [s]
+    realtime_priority: 0         # realtime: SCHED_FIFO priority of the executor thread (0: off)
     reference_timeout: 1.0       # realtime staleness [s]
     tf: 1.0
     n: 5.0

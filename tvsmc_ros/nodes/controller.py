@@ -79,6 +79,7 @@ from tvsmc_ros.nodes.messages import (
 )
 from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config, values_of
 from tvsmc_ros.nodes.process import run_node
+from tvsmc_ros.nodes.realtime import realtime_scheduling
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
 
 TIME_MODES = ("lockstep", "realtime")
@@ -120,6 +121,16 @@ class ControllerNode(Node):
         ]
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
+        self.realtime_priority = int(
+            declare(
+                self,
+                "realtime_priority",
+                0,
+                "realtime: SCHED_FIFO priority of the executor thread, 1-99 (0: normal)",
+            )
+        )
+        if not 0 <= self.realtime_priority <= 99:
+            raise ConfigError("realtime_priority", self.realtime_priority, "must be in 0..99")
         self.state_timeout = positive(
             "state_timeout",
             declare(
@@ -182,6 +193,13 @@ class ControllerNode(Node):
             self.create_timer(0.05, self._watchdog, clock=steady)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accept)
+        if self.time_mode == "realtime" and self.realtime_priority:
+            # The executor runs in this (the main) thread: every callback gets the priority.
+            refused = realtime_scheduling(self.realtime_priority)
+            if refused is not None:
+                self.get_logger().warning(refused)
+            else:
+                self.get_logger().info(f"SCHED_FIFO priority {self.realtime_priority}")
         self.get_logger().info(f"ready: mode {self.mode}, {self.time_mode}")
 
     def _warm_up(self) -> None:

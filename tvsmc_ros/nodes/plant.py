@@ -34,7 +34,6 @@ and never applied. Parameters are read-only at runtime (structural).
 
 from __future__ import annotations
 
-import ctypes
 import sys
 import threading
 import time
@@ -57,18 +56,14 @@ from tvsmc_ros.nodes.common import CLOCK_QOS, LATEST_QOS, STREAM_QOS, make_execu
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare
 from tvsmc_ros.nodes.process import run_node, spin_loop
+from tvsmc_ros.nodes.realtime import (
+    lower_timer_slack,
+    realtime_scheduling,
+    shorten_gil_switch_interval,
+)
 
 TIME_MODES = ("lockstep", "realtime")
 _WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
-
-
-def lower_timer_slack(slack_ns: int = 1000) -> None:
-    """Lower this thread's timer slack [ns] (Linux prctl PR_SET_TIMERSLACK; no-op elsewhere)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(29, ctypes.c_ulong(slack_ns), 0, 0, 0)  # 29 = PR_SET_TIMERSLACK
-    except (OSError, AttributeError):
-        pass
 
 
 class PlantNode(Node):
@@ -151,6 +146,16 @@ class PlantNode(Node):
                 self, "wait_for_start", False, "start only after a ~/start (std_srvs/Trigger) call"
             )
         )
+        self.realtime_priority = int(
+            declare(
+                self,
+                "realtime_priority",
+                0,
+                "realtime: SCHED_FIFO priority of the loop thread, 1-99 (0: normal scheduling)",
+            )
+        )
+        if not 0 <= self.realtime_priority <= 99:
+            raise ConfigError("realtime_priority", self.realtime_priority, "must be in 0..99")
         self.resend_timeout = positive(
             "resend_timeout",
             declare(
@@ -300,6 +305,7 @@ class PlantNode(Node):
     # --- realtime ----------------------------------------------------------------------------
 
     def _start_realtime(self) -> None:
+        shorten_gil_switch_interval()  # the loop thread gets the GIL from the executor fast
         self._thread = threading.Thread(target=self._realtime_loop, name="plant_rt", daemon=True)
         self._thread.start()
 
@@ -314,6 +320,11 @@ class PlantNode(Node):
     def _realtime_loop(self) -> None:
         """Integrate on absolute deadlines start + k h; catch up when late (see module doc)."""
         lower_timer_slack()
+        refused = realtime_scheduling(self.realtime_priority)
+        if refused is not None:
+            self.get_logger().warning(refused)
+        elif self.realtime_priority:
+            self.get_logger().info(f"loop thread: SCHED_FIFO priority {self.realtime_priority}")
         h = self.period_ns
         sys_now = self.get_clock().now().nanoseconds
         epoch = -(-sys_now // h) * h + h  # next grid point after one period

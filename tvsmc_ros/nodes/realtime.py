@@ -1,0 +1,71 @@
+"""Scheduling of the realtime loops (Linux): timer slack, SCHED_FIFO priority, GIL hand-off.
+
+What a realtime loop in CPython on a general-purpose kernel can do for its timing, each step
+optional and reported when refused:
+
+* ``lower_timer_slack``: the kernel may delay a sleeping thread's wake-up by its timer slack
+  (50 µs by default); 1 µs makes ``sleep`` until a deadline precise.
+* ``realtime_scheduling(priority)``: ``SCHED_FIFO`` at ``priority`` (1-99) for the *calling
+  thread* (Linux applies ``sched_setscheduler(0, ...)`` to the calling task), as
+  ros2_control's controller manager does for its update loop (``thread_priority``, 50). Needs
+  CAP_SYS_NICE or an ``rtprio`` limit (``/etc/security/limits.conf``); without them it is
+  refused and the loop runs at normal priority. The kernel's RT throttling
+  (``sched_rt_runtime_us``, 95 % by default) keeps a runaway FIFO thread from freezing the
+  machine.
+* ``GIL_SWITCH_INTERVAL_S``: a thread waiting for the GIL asks the holder to drop it after
+  ``sys.getswitchinterval()`` (5 ms by default); a 1 kHz loop sharing its process with an
+  executor thread needs the hand-off well under a period.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+
+__all__ = [
+    "GIL_SWITCH_INTERVAL_S",
+    "lower_timer_slack",
+    "realtime_scheduling",
+    "shorten_gil_switch_interval",
+]
+
+GIL_SWITCH_INTERVAL_S = 2e-4
+"""GIL hand-off request delay for processes with a realtime loop [s] (CPython default 5e-3)."""
+
+
+def lower_timer_slack(slack_ns: int = 1000) -> None:
+    """Lower this thread's timer slack [ns] (Linux prctl PR_SET_TIMERSLACK; no-op elsewhere)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(29, ctypes.c_ulong(slack_ns), 0, 0, 0)  # 29 = PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        pass
+
+
+def realtime_scheduling(priority: int) -> str | None:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (1-99); 0 leaves it alone.
+
+    Returns None on success (or for 0), else why it was refused (the thread keeps its
+    normal scheduling).
+    """
+    if priority <= 0:
+        return None
+    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
+        return "SCHED_FIFO is not available on this platform"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except PermissionError:
+        return (
+            f"SCHED_FIFO priority {priority} refused (needs CAP_SYS_NICE or an rtprio limit); "
+            "running at normal priority"
+        )
+    except OSError as exc:
+        return f"SCHED_FIFO priority {priority} refused ({exc}); running at normal priority"
+    return None
+
+
+def shorten_gil_switch_interval(interval_s: float = GIL_SWITCH_INTERVAL_S) -> None:
+    """Make a thread waiting for the GIL get it within ``interval_s`` [s] (process-wide)."""
+    if sys.getswitchinterval() > interval_s:
+        sys.setswitchinterval(interval_s)
