@@ -23,6 +23,8 @@ NODE_CASES = [
     ("plant", "plant:\n  ros__parameters:\n    initial_q: up\n", "initial_q"),
     ("plant", "plant:\n  ros__parameters:\n    initial_q: [1.0, .nan]\n", "initial_q"),
     ("plant", "plant:\n  ros__parameters:\n    command_timeout: true\n", "command_timeout"),
+    ("plant", "plant:\n  ros__parameters:\n    realtime_priority: 120\n", "realtime_priority"),
+    ("controller", "controller:\n  ros__parameters:\n    realtime_priority: -1\n", "priority"),
     ("trajectory", "trajectory:\n  ros__parameters:\n    preview_points: many\n", "preview_points"),
     ("recorder", "recorder:\n  ros__parameters:\n    flush_period: often\n", "flush_period"),
     ("controller", "controller:\n  ros__parameters:\n    tf: [unclosed\n", "params"),

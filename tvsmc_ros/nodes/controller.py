@@ -77,7 +77,14 @@ from tvsmc_ros.nodes.messages import (
     ReferenceWindow,
     StateCodec,
 )
-from tvsmc_ros.nodes.params import MODES, build_config, declare, declare_config, values_of
+from tvsmc_ros.nodes.params import (
+    MODES,
+    build_config,
+    declare,
+    declare_config,
+    declare_realtime_priority,
+    values_of,
+)
 from tvsmc_ros.nodes.process import run_node
 from tvsmc_ros.nodes.realtime import realtime_scheduling
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
@@ -121,16 +128,7 @@ class ControllerNode(Node):
         ]
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
-        self.realtime_priority = int(
-            declare(
-                self,
-                "realtime_priority",
-                0,
-                "realtime: SCHED_FIFO priority of the executor thread, 1-99 (0: normal)",
-            )
-        )
-        if not 0 <= self.realtime_priority <= 99:
-            raise ConfigError("realtime_priority", self.realtime_priority, "must be in 0..99")
+        self.realtime_priority = declare_realtime_priority(self, "the executor thread")
         self.state_timeout = positive(
             "state_timeout",
             declare(

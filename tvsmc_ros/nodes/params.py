@@ -157,6 +157,20 @@ def declare(
     return config_value(node.declare_parameter(name, default, desc).value)
 
 
+def declare_realtime_priority(node: Node, thread: str) -> int:
+    """The read-only ``realtime_priority`` parameter: SCHED_FIFO priority 1-99 of ``thread``
+    in realtime mode, 0 for normal scheduling (:mod:`tvsmc_ros.nodes.realtime`)."""
+    priority = declare(
+        node,
+        "realtime_priority",
+        0,
+        f"realtime: SCHED_FIFO priority of {thread}, 1-99 (0: normal scheduling)",
+    )
+    if not isinstance(priority, int) or not 0 <= priority <= 99:
+        raise ConfigError("realtime_priority", priority, "must be an integer in 0..99")
+    return priority
+
+
 def values_of(params: Sequence[Parameter]) -> dict[str, Any]:
     """name -> value (config form) of a list of rclpy Parameters."""
     return {p.name: config_value(p.value) for p in params}

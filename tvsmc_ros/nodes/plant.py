@@ -54,7 +54,7 @@ from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.nodes.common import CLOCK_QOS, LATEST_QOS, STREAM_QOS, make_executor
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
-from tvsmc_ros.nodes.params import declare
+from tvsmc_ros.nodes.params import declare, declare_realtime_priority
 from tvsmc_ros.nodes.process import run_node, spin_loop
 from tvsmc_ros.nodes.realtime import (
     lower_timer_slack,
@@ -146,16 +146,7 @@ class PlantNode(Node):
                 self, "wait_for_start", False, "start only after a ~/start (std_srvs/Trigger) call"
             )
         )
-        self.realtime_priority = int(
-            declare(
-                self,
-                "realtime_priority",
-                0,
-                "realtime: SCHED_FIFO priority of the loop thread, 1-99 (0: normal scheduling)",
-            )
-        )
-        if not 0 <= self.realtime_priority <= 99:
-            raise ConfigError("realtime_priority", self.realtime_priority, "must be in 0..99")
+        self.realtime_priority = declare_realtime_priority(self, "the loop thread")
         self.resend_timeout = positive(
             "resend_timeout",
             declare(
