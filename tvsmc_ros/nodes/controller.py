@@ -288,11 +288,16 @@ class ControllerNode(Node):
 
     # --- inputs ------------------------------------------------------------------------------
 
-    def _reject(self, reason: str) -> None:
+    def _reject(self, reason: str, event: bool = False) -> None:
+        """Count and log a refused input. Repeated refusals are throttled (one call site, so
+        one throttle for all of them); an ``event`` (the start of an outage or of a safe hold,
+        logged once per occurrence by its caller) is never swallowed by that throttle."""
         self.rejected += 1
-        self.get_logger().warning(
-            f"input refused ({self.rejected} so far): {reason}", throttle_duration_sec=_WARN_PERIOD
-        )
+        message = f"input refused ({self.rejected} so far): {reason}"
+        if event:
+            self.get_logger().warning(message)
+        else:
+            self.get_logger().warning(message, throttle_duration_sec=_WARN_PERIOD)
 
     def _on_reference(self, data: bytes) -> None:
         try:
@@ -315,7 +320,8 @@ class ControllerNode(Node):
             self._rearm = True
             self._reject(
                 f"no joint state for more than {self.state_timeout * 1e3:.0f} ms: commanding "
-                "zero torque until states return (then re-arming)"
+                "zero torque until states return (then re-arming)",
+                event=True,
             )
         zero = np.zeros(self.model.n_joints)
         self._cmd_pub.publish(self._commands.encode(self.get_clock().now().nanoseconds, zero))
@@ -418,7 +424,7 @@ class ControllerNode(Node):
         if self._hold is None:
             self._hold = q.copy()
             self._rearm = True
-            self._reject("no fresh /reference: safe hold of the current position")
+            self._reject("no fresh /reference: safe hold of the current position", event=True)
         z = np.zeros_like(self._hold)
         return ReferenceSample(self._hold, z, z, False)
 
