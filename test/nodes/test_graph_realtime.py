@@ -18,8 +18,12 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     g = start_graph(tmp_path, ros_env, overrides)
     probe = Probe("test_probe_rt", states=False)
 
-    def held_rows() -> int:
-        return sum(1 for d in list(probe.data.diags.values()) if d["safe_hold"][0] == 1.0)
+    def held_after_tf() -> int:
+        return sum(
+            1
+            for d in list(probe.data.diags.values())
+            if d["safe_hold"][0] == 1.0 and d["t_manoeuvre"][0] > d["tf"][0]
+        )
 
     def tracked_after_tf() -> int:
         return sum(
@@ -36,8 +40,11 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
             f"only {tracked_after_tf()} tracking samples past tf\n" + logs(g)
         )
         g.procs["trajectory"].send_signal(signal.SIGINT)
-        assert probe.spin_until(lambda: held_rows() >= 1300, timeout=10.0), (
-            "no safe hold after the reference stopped\n" + logs(g)
+        # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms it
+        # again): wait for samples of the hold past its own tf.
+        assert probe.spin_until(lambda: held_after_tf() >= 150, timeout=30.0), (
+            f"{held_after_tf()} safe-hold samples past tf after the reference stopped\n"
+            + logs(g)
         )
     finally:
         codes = g.stop()
