@@ -143,24 +143,38 @@ def diagnostics(
     rows: dict[str, FloatArray | float],
 ) -> Float64MultiArray:
     """2-D [field x joint] diagnostics; scalar rows are broadcast over the joints."""
-    n = len(joints)
-    names = list(rows)
-    data = np.empty((len(names), n))
-    for i, name in enumerate(names):
-        data[i] = rows[name]
-    f = len(names)
+    layout = _diagnostics_layout(list(rows), joints, format_stamp_label(t_ns), mode)
     msg = Float64MultiArray()
-    msg.layout = MultiArrayLayout(
-        dim=[
-            _dim("fields=" + ",".join(names), f, f * n),
-            _dim("joints=" + ",".join(joints), n, n),
-            _dim(format_stamp_label(t_ns), 1, 1),
-            _dim(f"controller={mode}", 1, 1),
-        ],
-        data_offset=0,
-    )
-    msg.data = _doubles(data.ravel())
+    msg.layout = MultiArrayLayout(dim=[_dim(*d) for d in layout], data_offset=0)
+    msg.data = _doubles(_diagnostics_data(rows, len(joints)).ravel())
     return msg
+
+
+def _diagnostics_layout(
+    names: Sequence[str],
+    joints: Sequence[str],
+    stamp_label: str,
+    mode: str,
+    labels: Sequence[str] = (),
+) -> list[tuple[str, int, int]]:
+    """(label, size, stride) of the diagnostics dims: fields, joints, stamp, controller, then
+    the extra ``key=value`` labels."""
+    f, n = len(names), len(joints)
+    return [
+        ("fields=" + ",".join(names), f, f * n),
+        ("joints=" + ",".join(joints), n, n),
+        (stamp_label, 1, 1),
+        (f"controller={mode}", 1, 1),
+        *((label, 1, 1) for label in labels),
+    ]
+
+
+def _diagnostics_data(rows: dict[str, FloatArray | float], n: int) -> FloatArray:
+    """The (fields, n) values of ``rows``, scalars broadcast over the joints."""
+    data = np.empty((len(rows), n))
+    for i, values in enumerate(rows.values()):
+        data[i] = values
+    return data
 
 
 def read_diagnostics(msg: Float64MultiArray) -> tuple[int, dict[str, FloatArray]]:
@@ -366,20 +380,8 @@ def diagnostics_bytes(
 ) -> bytes:
     """Bytes of :func:`diagnostics` (same layout); ``labels``: extra ``key=value`` size-1 dims
     (e.g. ``gravity=printed``) after the ``controller=`` one."""
-    n = len(joints)
-    names = list(rows)
-    data = np.empty((len(names), n))
-    for i, name in enumerate(names):
-        data[i] = rows[name]
-    f = len(names)
-    dims = [
-        ("fields=" + ",".join(names), f, f * n),
-        ("joints=" + ",".join(joints), n, n),
-        (format_stamp_label(t_ns), 1, 1),
-        (f"controller={mode}", 1, 1),
-        *((label, 1, 1) for label in labels),
-    ]
-    return cdr.encode_multiarray(dims, data.ravel())
+    dims = _diagnostics_layout(list(rows), joints, format_stamp_label(t_ns), mode, labels)
+    return cdr.encode_multiarray(dims, _diagnostics_data(rows, len(joints)).ravel())
 
 
 class DiagnosticsCodec:
@@ -405,20 +407,11 @@ class DiagnosticsCodec:
         tpl = self._templates.get(key)
         n = len(self.joints)
         if tpl is None:
-            f = len(names)
-            dims = [
-                ("fields=" + ",".join(names), f, f * n),
-                ("joints=" + ",".join(self.joints), n, n),
-                ("stamp=", 1, 1),  # varies: the template's label slot
-                (f"controller={mode}", 1, 1),
-                *((label, 1, 1) for label in labels),
-            ]
-            tpl = cdr.MultiArrayTemplate(dims, vary=2, n_data=f * n)
+            # dim 2 (the stamp label) is the template's slot, written per message
+            dims = _diagnostics_layout(names, self.joints, "stamp=", mode, labels)
+            tpl = cdr.MultiArrayTemplate(dims, vary=2, n_data=len(names) * n)
             self._templates[key] = tpl
-        data = np.empty((len(names), n))
-        for i, name in enumerate(names):
-            data[i] = rows[name]
-        return tpl.encode(format_stamp_label(t_ns), data)
+        return tpl.encode(format_stamp_label(t_ns), _diagnostics_data(rows, n))
 
 
 def reference_bytes(
