@@ -123,24 +123,19 @@ def _run_all(
                     if code != 0:
                         tail = (out / "runs" / f"{name}.log").read_text(errors="replace")
                         why = f"exit {code}: " + " ".join(tail.strip().splitlines()[-3:])
-                        attempts = retried.setdefault(name, [])
-                        if len(attempts) < retries and not stop[0]:
-                            attempts.append(why)
-                            _keep_attempt(out, name, len(attempts))
+                        if len(retried.get(name, [])) < retries and not stop[0]:
+                            retried.setdefault(name, []).append(why)
+                            _keep_attempt(out, name, len(retried[name]))
                             pending.insert(0, by_name[name])
                             progress.console.print(
                                 f"[yellow]{name} failed, retrying[/yellow] ({why})"
                             )
                             continue
-                        if not attempts:
-                            del retried[name]
                         progress.advance(task)
                         failures[name] = why
                         progress.console.print(f"[red]{name} FAILED[/red] ({why})")
                     else:
                         progress.advance(task)
-                        if not retried.get(name):
-                            retried.pop(name, None)
                         progress.console.print(f"finished {name}")
                 time.sleep(0.2)
     finally:
@@ -199,7 +194,7 @@ def _report(
     duration: float,
     failures: dict[str, str],
     wall: float,
-    retried: dict[str, list[str]] | None = None,
+    retried: dict[str, list[str]],
 ) -> int:
     from tvsmc_ros import __version__
     from tvsmc_ros.analysis.report import analyze_bag
@@ -242,7 +237,6 @@ def _report(
         "runs": f"{len(reports)} of {len(exps)} succeeded, {duration:g} s simulated each, "
         f"{wall:.0f} s wall, {args.jobs} in parallel",
     }
-    retried = retried or {}
     if retried:
         header["retried"] = "; ".join(
             f"{n} ({len(w)}x; attempt {i + 1}: {m})"
