@@ -1149,9 +1149,8 @@ def _prefetched(bag: Bag, units: Sequence[Unit], wanted: list[str]) -> Iterator[
         return
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bag_prefetch") as pool:
         pending: deque[Future[list[ChunkData]]] = deque()
-        todo = iter(units)
         try:
-            for unit in todo:
+            for unit in units:
                 pending.append(pool.submit(lambda u: list(_load(bag, u, wanted)), unit))
                 if len(pending) > PREFETCH:
                     yield from pending.popleft().result()

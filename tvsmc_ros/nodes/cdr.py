@@ -168,14 +168,22 @@ def encode_multiarray(
 ) -> bytes:
     """std_msgs/Float64MultiArray bytes: dims = (label, size, stride) each."""
     w = Writer()
-    w.u32(len(dims))
-    for label, size, stride in dims:
-        w.string(label)
-        w.u32(size)
-        w.u32(stride)
+    _write_dims(w, dims)
     w.u32(data_offset)
     w.doubles(data)
     return w.bytes()
+
+
+def _write_dims(w: Writer, dims: Sequence[tuple[str, int, int]]) -> list[int]:
+    """The MultiArrayLayout dims sequence; returns where each label's characters start."""
+    w.u32(len(dims))
+    label_at = []
+    for label, size, stride in dims:
+        w.string(label)
+        label_at.append(len(w.buf) - len(label.encode("utf-8")) - 1)
+        w.u32(size)
+        w.u32(stride)
+    return label_at
 
 
 def decode_multiarray(data: bytes) -> tuple[list[tuple[str, int, int]], FloatArray]:
@@ -334,24 +342,14 @@ class MultiArrayTemplate:
     def _template(self, label_len: int) -> tuple[bytes, int, int]:
         tpl = self._cache.get(label_len)
         if tpl is None:
+            dims = list(self.dims)
+            _, size, stride = dims[self.vary]
+            dims[self.vary] = ("#" * label_len, size, stride)  # the slot, overwritten per message
             w = Writer()
-            w.u32(len(self.dims))
-            label_at = -1
-            for i, (label, size, stride) in enumerate(self.dims):
-                raw = b"#" * label_len if i == self.vary else label.encode("utf-8")
-                w.u32(len(raw) + 1)
-                if i == self.vary:
-                    label_at = len(w.buf)
-                w.buf += raw + b"\x00"
-                w.u32(size)
-                w.u32(stride)
+            label_at = _write_dims(w, dims)[self.vary]
             w.u32(0)  # data_offset
-            w.u32(self.n_data)
-            if self.n_data:
-                w._align(8)
-            data_at = len(w.buf)
-            w.buf += bytes(8 * self.n_data)
-            tpl = (bytes(w.buf), label_at, data_at)
+            w.doubles(np.zeros(self.n_data))
+            tpl = (w.bytes(), label_at, len(w.buf) - 8 * self.n_data)
             self._cache[label_len] = tpl
         return tpl
 

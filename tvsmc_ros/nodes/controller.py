@@ -86,7 +86,7 @@ from tvsmc_ros.nodes.params import (
     values_of,
 )
 from tvsmc_ros.nodes.process import run_node
-from tvsmc_ros.nodes.realtime import realtime_scheduling
+from tvsmc_ros.nodes.realtime import request_realtime_priority
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
 
 TIME_MODES = ("lockstep", "realtime")
@@ -191,13 +191,9 @@ class ControllerNode(Node):
             self.create_timer(0.05, self._watchdog, clock=steady)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accept)
-        if self.time_mode == "realtime" and self.realtime_priority:
+        if self.time_mode == "realtime":
             # The executor runs in this (the main) thread: every callback gets the priority.
-            refused = realtime_scheduling(self.realtime_priority)
-            if refused is not None:
-                self.get_logger().warning(refused)
-            else:
-                self.get_logger().info(f"SCHED_FIFO priority {self.realtime_priority}")
+            request_realtime_priority(self.realtime_priority, self.get_logger(), "executor thread")
         self.get_logger().info(f"ready: mode {self.mode}, {self.time_mode}")
 
     def _warm_up(self) -> None:

@@ -58,7 +58,7 @@ from tvsmc_ros.nodes.params import declare, declare_realtime_priority
 from tvsmc_ros.nodes.process import run_node, spin_loop
 from tvsmc_ros.nodes.realtime import (
     lower_timer_slack,
-    realtime_scheduling,
+    request_realtime_priority,
     shorten_gil_switch_interval,
 )
 
@@ -163,8 +163,9 @@ class PlantNode(Node):
             ),
         )
         self.period_ns = to_ns(period)
-        self.clock_every = to_ns(clock_period) // self.period_ns
-        if self.clock_every < 1 or self.clock_every * self.period_ns != to_ns(clock_period):
+        clock_ns = to_ns(clock_period)
+        self.clock_every = clock_ns // self.period_ns
+        if self.clock_every < 1 or self.clock_every * self.period_ns != clock_ns:
             raise ConfigError("clock_period", clock_period, "must be a multiple of control_period")
         step_ns = to_ns(step)
         if self.period_ns % step_ns != 0:
@@ -311,11 +312,7 @@ class PlantNode(Node):
     def _realtime_loop(self) -> None:
         """Integrate on absolute deadlines start + k h; catch up when late (see module doc)."""
         lower_timer_slack()
-        refused = realtime_scheduling(self.realtime_priority)
-        if refused is not None:
-            self.get_logger().warning(refused)
-        elif self.realtime_priority:
-            self.get_logger().info(f"loop thread: SCHED_FIFO priority {self.realtime_priority}")
+        request_realtime_priority(self.realtime_priority, self.get_logger(), "loop thread")
         h = self.period_ns
         sys_now = self.get_clock().now().nanoseconds
         epoch = -(-sys_now // h) * h + h  # next grid point after one period

@@ -22,11 +22,13 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+from typing import Protocol
 
 __all__ = [
     "GIL_SWITCH_INTERVAL_S",
     "lower_timer_slack",
     "realtime_scheduling",
+    "request_realtime_priority",
     "shorten_gil_switch_interval",
 ]
 
@@ -63,6 +65,25 @@ def realtime_scheduling(priority: int) -> str | None:
     except OSError as exc:
         return f"SCHED_FIFO priority {priority} refused ({exc}); running at normal priority"
     return None
+
+
+class _Logger(Protocol):
+    def info(self, message: str) -> object: ...
+
+    def warning(self, message: str) -> object: ...
+
+
+def request_realtime_priority(priority: int, logger: _Logger, thread: str) -> bool:
+    """:func:`realtime_scheduling` for the calling thread, logged: an info line naming
+    ``thread`` when granted, a warning with the reason when refused. True when granted."""
+    if priority <= 0:
+        return False
+    refused = realtime_scheduling(priority)
+    if refused is not None:
+        logger.warning(f"{thread}: {refused}")
+        return False
+    logger.info(f"{thread}: SCHED_FIFO priority {priority}")
+    return True
 
 
 def shorten_gil_switch_interval(interval_s: float = GIL_SWITCH_INTERVAL_S) -> None:
