@@ -28,7 +28,7 @@ import socket
 import sys
 import threading
 from collections.abc import Callable, Sequence
-from typing import Protocol, TypeVar
+from typing import TypeVar
 
 import rclpy
 import yaml
@@ -63,10 +63,6 @@ STARTUP_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 N = TypeVar("N", bound=Node)
-
-
-class _Closable(Protocol):
-    def close(self) -> None: ...
 
 
 class StopDeadline:
