@@ -610,56 +610,17 @@ class _TVSMCBase(Controller):
         c = self.config
         self._adapt(t)
         b = self._bounds()
-        if self._prm is not None:
-            tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_two_link_law(
-                self._prm,
-                q,
-                dq,
-                e1,
-                e2,
-                ddqd,
-                self.A,
-                self._K,
-                b,
-                t_rel,
-                c.tf,
-                c.n,
-                c.p,
-                c.delta,
-                c.eta,
-                self._sw,
-                c.epsilon,
-                c.rho,
-                self._sat,
-                c.tau_max,
-                self._norm,
-            )
+        # Everything after the model terms (M0, C0 q̇ + G0), shared by both kernels.
+        rest = (
+            q, dq, e1, e2, ddqd, self.A, self._K, b, t_rel,
+            c.tf, c.n, c.p, c.delta, c.eta, self._sw, c.epsilon, c.rho, self._sat, c.tau_max,
+            self._norm,
+        )  # fmt: skip
+        if self._prm is not None:  # the nominal 2-link arm: terms computed inside the kernel
+            out = tvsmc_two_link_law(self._prm, *rest)
         else:
-            M0, h0 = self.model.terms(q, dq)
-            tau, cmd, s, z, gain, minv, qn, dqn2, s1 = tvsmc_kernel(
-                M0,
-                h0,
-                q,
-                dq,
-                e1,
-                e2,
-                ddqd,
-                self.A,
-                self._K,
-                b,
-                t_rel,
-                c.tf,
-                c.n,
-                c.p,
-                c.delta,
-                c.eta,
-                self._sw,
-                c.epsilon,
-                c.rho,
-                self._sat,
-                c.tau_max,
-                self._norm,
-            )
+            out = tvsmc_kernel(*self.model.terms(q, dq), *rest)
+        tau, cmd, s, z, gain, minv, qn, dqn2, s1 = out
         if self.adaptive:
             self._rate = adaptation_rate(self._lam, minv, s1, qn, dqn2)
             scal = {
