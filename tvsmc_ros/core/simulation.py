@@ -180,7 +180,8 @@ class SimResult:
     mode: str = ""
 
 
-_ROW_FIELDS = (
+#: The per-joint (N, n) series of a :class:`SimResult`, in the order the loops fill them.
+ROW_FIELDS = (
     "q",
     "dq",
     "qd",
@@ -224,7 +225,7 @@ def _fast_loop(
     :func:`~tvsmc_ros.core.controllers.tvsmc.tvsmc_two_link_step` kernel, then
     ``Plant.advance`` = clip + :func:`~tvsmc_ros.core.integrators.rk4_two_link`), in the same
     floating-point order, writing into the preallocated ``rows`` (12, N, 2) in the order of
-    ``_ROW_FIELDS``, ``sat`` (N, 2) and ``scal`` (N, 5): Δ, d0, d1, d2, t - t0. ``ref`` (3, N, 2)
+    ``ROW_FIELDS``, ``sat`` (N, 2) and ``scal`` (N, 5): Δ, d0, d1, d2, t - t0. ``ref`` (3, N, 2)
     holds q_d, q̇_d, q̈_d sampled by the reference's own ``sample``. ``state`` = [t0, armed,
     rearm pending, t_prev, has t_prev] is read and written back; so are ``A``, ``bounds``
     (d̂ for ATVSMC) and ``rate``. Returns (status, sample index, final state x); status 1 = a
@@ -377,9 +378,9 @@ def _simulate_generic(scenario: Scenario, controller: Controller) -> SimResult:
     N = scenario.n_steps
     h_ns = scenario.period_ns
     nj = plant.model.n_joints
-    rows: dict[str, FloatArray] = {k: np.empty((N, nj)) for k in _ROW_FIELDS}
+    rows: dict[str, FloatArray] = {k: np.empty((N, nj)) for k in ROW_FIELDS}
     r_q, r_dq, r_qd, r_dqd, r_ddqd, r_e1, r_e2, r_s, r_z, r_tu, r_tc, r_ta = (
-        rows[k] for k in _ROW_FIELDS
+        rows[k] for k in ROW_FIELDS
     )
     sat = np.empty((N, nj), dtype=bool)
     scalars: dict[str, FloatArray] = {}
@@ -449,7 +450,7 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
     A = c.A.astype(np.float64, copy=True)
     bounds = c._bounds().astype(np.float64, copy=True)
     rate = c._rate.astype(np.float64, copy=True)
-    rows = np.full((len(_ROW_FIELDS), N, 2), np.nan)
+    rows = np.full((len(ROW_FIELDS), N, 2), np.nan)
     sat = np.zeros((N, 2), dtype=bool)
     scal = np.full((N, 5), np.nan)
     x0 = np.concatenate([plant.q, plant.dq]).astype(np.float64)
@@ -509,7 +510,7 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
         q_final=x[:2].copy(),
         dq_final=x[2:].copy(),
         mode=c.mode,
-        **{name: rows[i] for i, name in enumerate(_ROW_FIELDS)},
+        **{name: rows[i] for i, name in enumerate(ROW_FIELDS)},
     )
 
 

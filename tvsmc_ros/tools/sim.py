@@ -37,7 +37,14 @@ from tvsmc_ros.core.controllers.tvsmc import INVERSE_NORMS, TVSMCConfig
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 from tvsmc_ros.core.models import GRAVITY_FORMS
 from tvsmc_ros.core.saturation import SATURATION_FORMS
-from tvsmc_ros.core.simulation import Scenario, SimResult, ideal_scenario, paper_scenario, simulate
+from tvsmc_ros.core.simulation import (
+    ROW_FIELDS,
+    Scenario,
+    SimResult,
+    ideal_scenario,
+    paper_scenario,
+    simulate,
+)
 from tvsmc_ros.core.switching import SWITCHING_FUNCTIONS
 
 PROG = "tvsmc sim"
@@ -236,21 +243,7 @@ def write_csv(path: str, res: SimResult) -> None:
     """One row per control sample: t, then every per-joint series and the scalars."""
     n = res.e1.shape[1]
     cols: list[tuple[str, np.ndarray]] = [("t", res.t)]
-    for name in (
-        "q",
-        "dq",
-        "qd",
-        "dqd",
-        "ddqd",
-        "e1",
-        "e2",
-        "s",
-        "z",
-        "tau_unsat",
-        "tau_cmd",
-        "tau_applied",
-        "saturated",
-    ):
+    for name in (*ROW_FIELDS, "saturated"):
         arr = getattr(res, name)
         for j in range(n):
             cols.append((f"{name}_{j + 1}", arr[:, j]))
