@@ -635,6 +635,14 @@ class JointStateColumns:
     effort: NDArray[np.float64]
 
 
+def _keep_names(sink: _JointStateSink | _TrajectorySink, names: tuple[str, ...]) -> None:
+    """The first joint names a sink sees are its names; any other set later is an error."""
+    if sink.names is None:
+        sink.names = names
+    elif names != sink.names:
+        raise BagError(f"{sink.topic}: joint names changed from {sink.names} to {names}")
+
+
 class _JointStateSink:
     def __init__(self, topic: str, capacity: int = 0) -> None:
         self.topic = topic
@@ -669,10 +677,7 @@ class _JointStateSink:
         """Check the structure against the earlier rows and keep the rows."""
         names, error, out = item
         assert isinstance(names, tuple) and isinstance(out, dict)
-        if self.names is None:
-            self.names = names
-        elif names != self.names:
-            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        _keep_names(self, names)
         if error is not None:
             raise BagError(str(error))
         self.rows.add(**out)
@@ -844,10 +849,7 @@ class _TrajectorySink:
         """Check the joint names against the earlier windows and keep the window rows."""
         names, error, window = item
         assert isinstance(names, tuple) and isinstance(window, tuple)
-        if self.names is None:
-            self.names = names
-        elif names != self.names:
-            raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+        _keep_names(self, names)
         if error is not None:
             raise BagError(str(error))
         self.pending.append(window)
@@ -939,10 +941,7 @@ class _TrajectorySink:
         assert isinstance(kept, tuple) and isinstance(last, tuple)
         for names in names_list:
             assert isinstance(names, tuple)
-            if self.names is None:
-                self.names = names
-            elif names != self.names:
-                raise BagError(f"{self.topic}: joint names changed from {self.names} to {names}")
+            _keep_names(self, names)
         if self.pending:
             c_head, _c_log, c_pts, *c_vals = self.pending[0]
             mask = (c_pts < head[0]) & (c_pts != _I64_MAX)
