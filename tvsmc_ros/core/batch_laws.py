@@ -463,50 +463,11 @@ class BatchTVSMC(BatchLaw):
         ref: RefSample,
     ) -> tuple[FloatArray, FloatArray]:
         c = self.config
-        if self.adaptive:
-            if step > 0.0:
-                self.d_hat = np.minimum(self.d_hat + step * self._rate, c.d_hat_max)
-            b = self.d_hat
-            tau1, tau2, qn, dqn2, g = tvsmc_batch_law(
-                self.c0,
-                self.physical,
-                q1,
-                q2,
-                dq1,
-                dq2,
-                e11,
-                e12,
-                e21,
-                e22,
-                ref[4],
-                ref[5],
-                self.A1,
-                self.A2,
-                self._K[0],
-                self._K[1],
-                b[0],
-                b[1],
-                b[2],
-                t_rel,
-                c.tf,
-                c.n,
-                c.p,
-                c.delta,
-                c.eta,
-                self._sw,
-                c.epsilon,
-                c.rho,
-                self._norm,
-            )
-            lam = self._lam
-            rate = np.empty((3, self.n_runs))
-            rate[0] = lam[0] * g * 1.0
-            rate[1] = lam[1] * g * qn
-            rate[2] = lam[2] * g * dqn2
-            self._rate = rate
-            return tau1, tau2
-        d = c.d_bounds
-        tau1, tau2, _, _, _ = tvsmc_batch_law(
+        if self.adaptive and step > 0.0:
+            self.d_hat = np.minimum(self.d_hat + step * self._rate, c.d_hat_max)
+        # ATVSMC: the per-run estimates d̂ (3, R); RTVSMC: the fixed bounds d (3 floats).
+        b = self.d_hat if self.adaptive else c.d_bounds
+        tau1, tau2, qn, dqn2, g = tvsmc_batch_law(
             self.c0,
             self.physical,
             q1,
@@ -523,9 +484,9 @@ class BatchTVSMC(BatchLaw):
             self.A2,
             self._K[0],
             self._K[1],
-            d[0],
-            d[1],
-            d[2],
+            b[0],
+            b[1],
+            b[2],
             t_rel,
             c.tf,
             c.n,
@@ -537,6 +498,13 @@ class BatchTVSMC(BatchLaw):
             c.rho,
             self._norm,
         )
+        if self.adaptive:
+            lam = self._lam
+            rate = np.empty((3, self.n_runs))
+            rate[0] = lam[0] * g * 1.0
+            rate[1] = lam[1] * g * qn
+            rate[2] = lam[2] * g * dqn2
+            self._rate = rate
         return tau1, tau2
 
 
