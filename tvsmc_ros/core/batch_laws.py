@@ -422,6 +422,18 @@ class BatchLaw(ABC):
         """Advance internal states by ``step`` [s] (0 at t0), return τ before saturation."""
 
 
+def _estimate_rates(
+    lam: FloatArray, weight: FloatArray, qn: FloatArray, dqn2: FloatArray
+) -> FloatArray:
+    """(3, R) rates of the bound estimates, λi · weight · φi with φ = [1, ‖q‖, ‖q̇‖²]
+    (ATVSMC eqs 61-63, ANFTSMC eqs 80-82; the batched form of ``adaptation_rate``)."""
+    rate = np.empty((3, weight.shape[0]))
+    rate[0] = lam[0] * weight * 1.0
+    rate[1] = lam[1] * weight * qn
+    rate[2] = lam[2] * weight * dqn2
+    return rate
+
+
 class BatchTVSMC(BatchLaw):
     """RTVSMC (``adaptive=False``) or ATVSMC (``adaptive=True``) for R runs."""
 
@@ -499,12 +511,7 @@ class BatchTVSMC(BatchLaw):
             self._norm,
         )
         if self.adaptive:
-            lam = self._lam
-            rate = np.empty((3, self.n_runs))
-            rate[0] = lam[0] * g * 1.0
-            rate[1] = lam[1] * g * qn
-            rate[2] = lam[2] * g * dqn2
-            self._rate = rate
+            self._rate = _estimate_rates(self._lam, g, qn, dqn2)
         return tau1, tau2
 
 
@@ -615,12 +622,7 @@ class BatchANFTSMC(BatchLaw):
             c.epsilon,
             c.rho,
         )
-        lam = self._lam
-        rate = np.empty((3, self.n_runs))
-        rate[0] = lam[0] * weight * 1.0
-        rate[1] = lam[1] * weight * qn
-        rate[2] = lam[2] * weight * dqn2
-        self._rate = rate
+        self._rate = _estimate_rates(self._lam, weight, qn, dqn2)
         return tau1, tau2
 
 
