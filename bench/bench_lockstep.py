@@ -37,10 +37,11 @@ PING, PONG = "/bench/ping", "/bench/pong"
 def pong() -> int:
     """Child: answer every JointState with a Float64MultiArray (the controller's shape)."""
     import rclpy
+    from baseline import spin_bare
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from tvsmc_ros.nodes.common import STREAM_QOS, make_executor
+    from tvsmc_ros.nodes.common import STREAM_QOS
 
     rclpy.init()
     node = rclpy.create_node("bench_pong")
@@ -50,16 +51,7 @@ def pong() -> int:
         pub.publish(Float64MultiArray(data=list(msg.position)))
 
     node.create_subscription(JointState, PING, answer, STREAM_QOS)
-    executor = make_executor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    node.destroy_node()
-    rclpy.try_shutdown()
-    return 0
+    return spin_bare(node)
 
 
 def ping_pong(round_trips: int) -> float:

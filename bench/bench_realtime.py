@@ -31,6 +31,7 @@ sys.path.insert(0, str(REPO))
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from baseline import spin_bare  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
@@ -47,16 +48,7 @@ def timer_child() -> int:
     node = rclpy.create_node("bench_timer")
     pub = node.create_publisher(Float64MultiArray, TIMER_TOPIC, STREAM_QOS)
     node.create_timer(PERIOD, lambda: pub.publish(Float64MultiArray(data=[0.0, 0.0])))
-    executor = make_executor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    node.destroy_node()
-    rclpy.try_shutdown()
-    return 0
+    return spin_bare(node)
 
 
 def arrivals(
