@@ -345,3 +345,14 @@ def test_plant_refuses_a_non_model_and_eq77_on_three_joints() -> None:
     _refused(lambda: Plant("arm"), "model", "RobotModel")  # type: ignore[arg-type]
     _refused(lambda: Plant(DecoupledMasses(), Disturbance()), "disturbance.enabled",
              "2 joints")
+
+
+def test_cap_takes_a_positive_number_or_inf_and_names_the_rule() -> None:
+    from tvsmc_ros.core.config import ConfigError, cap
+
+    assert cap("d_hat_max", 3) == 3.0 and isinstance(cap("d_hat_max", 3), float)
+    assert cap("d_hat_max", float("inf")) == float("inf")
+    for bad, rule in ((True, "a number"), ("5", "a number"), (float("nan"), "a number"),
+                      (0.0, "> 0"), (-1.0, "> 0")):
+        with pytest.raises(ConfigError, match=rule):
+            cap("d_hat_max", bad)  # type: ignore[arg-type]

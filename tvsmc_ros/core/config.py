@@ -44,6 +44,15 @@ def positive(field: str, value: float) -> float:
     return v
 
 
+def cap(field: str, value: float) -> float:
+    """An upper limit: a number > 0, ``inf`` for none (an estimate's cap d̂max, b̂max, Âmax)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        raise ConfigError(field, value, "must be a number > 0 (inf for none)")
+    if value <= 0:
+        raise ConfigError(field, value, "must be > 0 (inf for none)")
+    return float(value)
+
+
 def non_negative(field: str, value: float) -> float:
     """A finite value >= 0."""
     v = finite(field, value)

@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tvsmc_ros.core.config import (
-    ConfigError,
+    cap,
     non_negative,
     one_of,
     positive,
@@ -193,12 +193,7 @@ class AITSMCConfig(MappingConfig):
             "a_hat_init",
             vector("a_hat_init", self.a_hat_init, allowed_lengths=(1, N_PSI), minimum=0.0),
         )
-        amax = self.a_hat_max
-        if isinstance(amax, bool) or not isinstance(amax, (int, float)) or math.isnan(amax):
-            raise ConfigError("a_hat_max", amax, "must be a number > 0 (inf for none)")
-        if amax <= 0:
-            raise ConfigError("a_hat_max", amax, "must be > 0 (inf for none)")
-        set_(self, "a_hat_max", float(amax))
+        set_(self, "a_hat_max", cap("a_hat_max", self.a_hat_max))
         set_(self, "mu", non_negative("mu", self.mu))
         set_(self, "a_hat_dead_zone", non_negative("a_hat_dead_zone", self.a_hat_dead_zone))
         one_of("unit_vector", self.unit_vector, UNIT_VECTOR_FORMS)

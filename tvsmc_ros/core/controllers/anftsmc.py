@@ -33,6 +33,7 @@ import numpy as np
 
 from tvsmc_ros.core.config import (
     ConfigError,
+    cap,
     finite,
     in_open_interval,
     non_negative,
@@ -138,12 +139,7 @@ class ANFTSMCConfig(MappingConfig):
         set_(self, "eta", non_negative("eta", self.eta))
         set_(self, "lambda_gains", vector("lambda_gains", self.lambda_gains, length=3, minimum=0.0))
         set_(self, "b_hat_init", vector("b_hat_init", self.b_hat_init, length=3, minimum=0.0))
-        bmax = self.b_hat_max
-        if isinstance(bmax, bool) or not isinstance(bmax, (int, float)) or math.isnan(bmax):
-            raise ConfigError("b_hat_max", bmax, "must be a number > 0 (inf for none)")
-        if bmax <= 0:
-            raise ConfigError("b_hat_max", bmax, "must be > 0 (inf for none)")
-        set_(self, "b_hat_max", float(bmax))
+        set_(self, "b_hat_max", cap("b_hat_max", self.b_hat_max))
         set_(self, "adapt_dt_max", positive("adapt_dt_max", self.adapt_dt_max))
         one_of("switching", self.switching, SWITCHING_FUNCTIONS)
         set_(self, "epsilon", positive("epsilon", self.epsilon))

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from tvsmc_ros.core.config import (
     ConfigError,
+    cap,
     finite,
     in_half_open,
     in_open_interval,
@@ -122,12 +123,7 @@ class TVSMCConfig:
         set_(self, "d_bounds", vector("d_bounds", self.d_bounds, length=3, minimum=0.0))
         set_(self, "lambda_gains", vector("lambda_gains", self.lambda_gains, length=3, minimum=0.0))
         set_(self, "d_hat_init", vector("d_hat_init", self.d_hat_init, length=3, minimum=0.0))
-        dmax = self.d_hat_max
-        if isinstance(dmax, bool) or not isinstance(dmax, (int, float)) or math.isnan(dmax):
-            raise ConfigError("d_hat_max", dmax, "must be a number > 0 (inf for none)")
-        if dmax <= 0:
-            raise ConfigError("d_hat_max", dmax, "must be > 0 (inf for none)")
-        set_(self, "d_hat_max", float(dmax))
+        set_(self, "d_hat_max", cap("d_hat_max", self.d_hat_max))
         for i, v in enumerate(self.d_hat_init):
             if v > self.d_hat_max:
                 raise ConfigError(
