@@ -127,14 +127,21 @@ def test_play_same_bytes_in_order_with_timing_and_clock(ros_env, tmp_path: Path)
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1] == f"played {2 * n} messages"
     got = received(sub, out)
-    data = [(t, d) for t, d, _ in got if t != "/clock"]
-    assert data == [(t, d) for t, d, _ in sent]
-    # timing: receive offsets follow log-time offsets / rate
-    recv0 = got[0][2] if got[0][0] != "/clock" else next(ns for t, _, ns in got if t != "/clock")
-    errors = [
-        abs((ns - recv0) / 1e9 - (lt - sent[0][2]) / 1e9 / rate)
-        for (_, _, ns), (_, _, lt) in zip([g for g in got if g[0] != "/clock"], sent, strict=True)
+    # Per topic, the exact bytes in the recorded order, none lost (DDS orders the samples of
+    # one writer; across topics the receiver's executor may take two ready samples in either
+    # order, so the order across topics is checked through the timing below).
+    for topic in ("/joint_states", "/cmd"):
+        assert [d for t, d, _ in got if t == topic] == [d for t, d, _ in sent if t == topic]
+    # timing: receive offsets follow log-time offsets / rate, message by message
+    pairs = [
+        (ns, lt)
+        for topic in ("/joint_states", "/cmd")
+        for (_, _, ns), (_, _, lt) in zip(
+            [g for g in got if g[0] == topic], [m for m in sent if m[0] == topic], strict=True
+        )
     ]
+    recv0 = next(ns for t, _, ns in got if t == sent[0][0])
+    errors = [abs((ns - recv0) / 1e9 - (lt - sent[0][2]) / 1e9 / rate) for ns, lt in pairs]
     # Timing is followed: the median error is small and 90 % of the messages are within 50 ms
     # (a player ignoring the timing is off by up to the whole 1/rate-scaled span). A single
     # scheduling stall of the 2-core machine may delay a message or two by more.

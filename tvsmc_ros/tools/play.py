@@ -28,6 +28,7 @@ from tvsmc_ros.bag.recover import RecoverError, find_mcap
 
 CLOCK_TOPIC = "/clock"
 PLAY_DEPTH = 1000
+FLUSH_TIMEOUT_S = 5.0  # [s] wait for reliable subscribers to acknowledge the last messages
 
 
 class PlayError(RuntimeError):
@@ -123,8 +124,12 @@ def _check_decodable(messages: Sequence[tuple[int, str, bytes]], tracks: dict[st
     from tvsmc_ros.bag.columns import decode_message
     from tvsmc_ros.bag.reader import BagError
 
-    supported = {"sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray",
-                 "trajectory_msgs/msg/JointTrajectory", "rosgraph_msgs/msg/Clock"}
+    supported = {
+        "sensor_msgs/msg/JointState",
+        "std_msgs/msg/Float64MultiArray",
+        "trajectory_msgs/msg/JointTrajectory",
+        "rosgraph_msgs/msg/Clock",
+    }
     for i, (_, topic, data) in enumerate(messages):
         msg_type = tracks[topic].type
         if msg_type in supported:
@@ -229,6 +234,20 @@ class Player:
                 sent += 1
         return sent
 
+    def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> bool:
+        """Wait until every reliable subscriber acknowledged what was published (or the
+        timeout); True when all did. Without it the last messages published just before
+        the node is destroyed can be lost (DDS delivers asynchronously)."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout_s
+        pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
+        acked = True
+        for pub in pubs:
+            left = max(0.0, deadline - time.monotonic())
+            acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
+        return acked
+
     def close(self) -> None:
         """Destroy the node and shut rclpy down."""
         self.node.destroy_node()
@@ -269,6 +288,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         played += player.play_once(args.rate)
         while args.loop and rec.messages:
             played += player.play_once(args.rate)
+        if not player.flush():
+            print(
+                "tvsmc play: warning: not every subscriber acknowledged the last messages",
+                file=sys.stderr,
+            )
     except KeyboardInterrupt:
         pass
     finally:
