@@ -45,11 +45,15 @@ def positive(field: str, value: float) -> float:
 
 
 def cap(field: str, value: float) -> float:
-    """An upper limit: a number > 0, ``inf`` for none (an estimate's cap d̂max, b̂max, Âmax)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+    """An upper limit: a number > 0, ``inf`` for none (an estimate's cap d̂max, b̂max, Âmax,
+    the plant's actuator clip ``effort_limit``)."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or math.isnan(value)
+        or value <= 0
+    ):
         raise ConfigError(field, value, "must be a number > 0 (inf for none)")
-    if value <= 0:
-        raise ConfigError(field, value, "must be > 0 (inf for none)")
     return float(value)
 
 

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.core.config import ConfigError, finite, vector
+from tvsmc_ros.core.config import ConfigError, cap, finite, vector
 from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.integrators import rk4_generic, rk4_two_link
 from tvsmc_ros.core.jit import njit
@@ -81,19 +81,13 @@ class Plant:
             raise ConfigError("disturbance", disturbance, "must be a Disturbance or None")
         if isinstance(step_ns, bool) or not isinstance(step_ns, int) or step_ns <= 0:
             raise ConfigError("integration_step", step_ns, "must be a positive number of ns")
-        if (
-            isinstance(effort_limit, bool)
-            or not isinstance(effort_limit, (int, float))
-            or math.isnan(effort_limit)
-            or effort_limit <= 0
-        ):
-            raise ConfigError("effort_limit", effort_limit, "must be a number > 0 (inf for none)")
+        limit = cap("effort_limit", effort_limit)
         self.model = model
         self.disturbance = disturbance if disturbance is not None else Disturbance(enabled=False)
         if self.disturbance.enabled and model.n_joints != 2:
             raise ConfigError("disturbance.enabled", True, "eq 77 is defined for 2 joints")
         self.step_ns = step_ns
-        self.effort_limit = float(effort_limit)
+        self.effort_limit = limit
         n = model.n_joints
         self.q = np.zeros(n)
         self.dq = np.zeros(n)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.core.config import ConfigError, non_negative, one_of, positive, vector
+from tvsmc_ros.core.config import ConfigError, cap, non_negative, one_of, positive, vector
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.controllers.tvsmc import (
     ATVSMC,
@@ -95,10 +95,7 @@ class Scenario:
             raise ConfigError("plant_step", self.plant_step, "must divide control_period")
         if self.duration < self.control_period:
             raise ConfigError("duration", self.duration, "must be >= control_period")
-        el = self.effort_limit
-        if isinstance(el, bool) or not isinstance(el, (int, float)) or math.isnan(el) or el <= 0:
-            raise ConfigError("effort_limit", el, "must be a number > 0 (inf for none)")
-        set_(self, "effort_limit", float(el))
+        set_(self, "effort_limit", cap("effort_limit", self.effort_limit))
         ref = self.reference
         if getattr(ref, "n_joints", None) != 2 or not callable(getattr(ref, "sample", None)):
             raise ConfigError("reference", ref, "must be a 2-joint reference with sample(t)")

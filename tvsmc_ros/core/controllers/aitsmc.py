@@ -74,10 +74,11 @@ from tvsmc_ros.core.controllers.common import (
     per_joint,
     sig,
     unit_vector,
+    validate_actuator,
 )
 from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import RobotModel
-from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS
+from tvsmc_ros.core.saturation import SATURATION_CODES
 
 #: (α, β) of each ``exponent_pair`` choice.
 EXPONENT_PAIRS: dict[str, tuple[int, int]] = {"swapped": (9, 7), "printed": (7, 9)}
@@ -202,8 +203,7 @@ class AITSMCConfig(MappingConfig):
         one_of("feedback_sign", self.feedback_sign, FEEDBACK_SIGNS)
         one_of("integral_init", self.integral_init, INTEGRAL_INITS)
         set_(self, "adapt_dt_max", positive("adapt_dt_max", self.adapt_dt_max))
-        one_of("saturation", self.saturation, SATURATION_FORMS)
-        set_(self, "tau_max", positive("tau_max", self.tau_max))
+        validate_actuator(self)
 
     @property
     def alpha(self) -> int:

@@ -37,7 +37,6 @@ from tvsmc_ros.core.config import (
     finite,
     in_open_interval,
     non_negative,
-    one_of,
     positive,
     vector,
 )
@@ -50,11 +49,13 @@ from tvsmc_ros.core.controllers.common import (
     param,
     per_joint,
     sig,
+    validate_actuator,
+    validate_switching,
 )
 from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import RobotModel
-from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS
-from tvsmc_ros.core.switching import SWITCHING_CODES, SWITCHING_FUNCTIONS, switch
+from tvsmc_ros.core.saturation import SATURATION_CODES
+from tvsmc_ros.core.switching import SWITCHING_CODES, switch
 
 
 @dataclass(frozen=True)
@@ -141,11 +142,8 @@ class ANFTSMCConfig(MappingConfig):
         set_(self, "b_hat_init", vector("b_hat_init", self.b_hat_init, length=3, minimum=0.0))
         set_(self, "b_hat_max", cap("b_hat_max", self.b_hat_max))
         set_(self, "adapt_dt_max", positive("adapt_dt_max", self.adapt_dt_max))
-        one_of("switching", self.switching, SWITCHING_FUNCTIONS)
-        set_(self, "epsilon", positive("epsilon", self.epsilon))
-        set_(self, "rho", in_open_interval("rho", self.rho, 0.0, 1.0))
-        one_of("saturation", self.saturation, SATURATION_FORMS)
-        set_(self, "tau_max", positive("tau_max", self.tau_max))
+        validate_switching(self)
+        validate_actuator(self)
 
 
 @njit

@@ -4,6 +4,8 @@
 - :func:`unit_vector`: the vector switching direction s/‖s‖ of eq 84, literal or with a
   boundary layer s/(‖s‖ + ϵ);
 - :func:`apply_saturation`: Γ(τ) of saturation.py over a torque vector;
+- :func:`validate_switching`, :func:`validate_actuator`: the checks every config with a
+  switching function (eq 73) or an actuator stage (saturation, τmax) ends with;
 - :func:`param`, :class:`MappingConfig`, :func:`per_joint`: config plumbing (field metadata read
   by the ROS controller node, mapping round trip, per-joint gain broadcast).
 
@@ -21,9 +23,10 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.core.config import ConfigError, in_open_interval, one_of, positive
 from tvsmc_ros.core.jit import njit
-from tvsmc_ros.core.saturation import saturate
+from tvsmc_ros.core.saturation import SATURATION_FORMS, saturate
+from tvsmc_ros.core.switching import SWITCHING_FUNCTIONS
 
 FloatArray = NDArray[np.float64]
 C = TypeVar("C", bound="MappingConfig")
@@ -31,6 +34,33 @@ C = TypeVar("C", bound="MappingConfig")
 #: Forms of the switching direction s/‖s‖ of eq 84.
 UNIT_VECTOR_FORMS = ("literal", "boundary_layer")
 UNIT_VECTOR_CODES = {"literal": 0, "boundary_layer": 1}
+
+
+def validate_switching(cfg: Any) -> None:
+    """Check (and normalise in place) the ``switching``, ``epsilon`` and ``rho`` fields of a
+    frozen config: switching one of SWITCHING_FUNCTIONS, ε > 0, ρ in (0, 1) (eq 73).
+
+    Raises
+    ------
+    ConfigError
+        Naming the field, the value and the rule.
+    """
+    one_of("switching", cfg.switching, SWITCHING_FUNCTIONS)
+    object.__setattr__(cfg, "epsilon", positive("epsilon", cfg.epsilon))
+    object.__setattr__(cfg, "rho", in_open_interval("rho", cfg.rho, 0.0, 1.0))
+
+
+def validate_actuator(cfg: Any) -> None:
+    """Check (and normalise in place) the ``saturation`` and ``tau_max`` fields of a frozen
+    config: saturation one of SATURATION_FORMS, τmax > 0 [N m].
+
+    Raises
+    ------
+    ConfigError
+        Naming the field, the value and the rule.
+    """
+    one_of("saturation", cfg.saturation, SATURATION_FORMS)
+    object.__setattr__(cfg, "tau_max", positive("tau_max", cfg.tau_max))
 
 
 def param(

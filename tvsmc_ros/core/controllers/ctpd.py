@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tvsmc_ros.core.config import one_of, positive, vector
+from tvsmc_ros.core.config import vector
 from tvsmc_ros.core.controllers.base import Controller, ControllerOutput
 from tvsmc_ros.core.controllers.common import (
     FloatArray,
@@ -27,10 +27,11 @@ from tvsmc_ros.core.controllers.common import (
     computed_torque,
     param,
     per_joint,
+    validate_actuator,
 )
 from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import RobotModel
-from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS
+from tvsmc_ros.core.saturation import SATURATION_CODES
 
 
 @dataclass(frozen=True)
@@ -70,8 +71,7 @@ class CTPDConfig(MappingConfig):
         set_ = object.__setattr__
         set_(self, "Kp", vector("Kp", self.Kp, minimum=0.0, strict=True))
         set_(self, "Kd", vector("Kd", self.Kd, minimum=0.0, strict=True))
-        one_of("saturation", self.saturation, SATURATION_FORMS)
-        set_(self, "tau_max", positive("tau_max", self.tau_max))
+        validate_actuator(self)
 
 
 @njit

@@ -30,21 +30,21 @@ from tvsmc_ros.core.config import (
     cap,
     finite,
     in_half_open,
-    in_open_interval,
     one_of,
     positive,
     vector,
 )
 from tvsmc_ros.core.controllers.base import Controller, ControllerOutput, _vec
+from tvsmc_ros.core.controllers.common import validate_actuator, validate_switching
 from tvsmc_ros.core.jit import njit
 from tvsmc_ros.core.models import RobotModel, TwoLinkArm, two_link_terms
-from tvsmc_ros.core.saturation import SATURATION_CODES, SATURATION_FORMS, saturate
+from tvsmc_ros.core.saturation import SATURATION_CODES, saturate
 from tvsmc_ros.core.sliding_surface import (
     forcing_coefficient,
     forcing_profile,
     regularised_horizon,
 )
-from tvsmc_ros.core.switching import SWITCHING_CODES, SWITCHING_FUNCTIONS, switch
+from tvsmc_ros.core.switching import SWITCHING_CODES, switch
 
 FloatArray = NDArray[np.float64]
 INVERSE_NORMS = ("spectral", "frobenius")
@@ -130,11 +130,8 @@ class TVSMCConfig:
                     f"d_hat_init[{i}]", v, f"must be <= d_hat_max = {self.d_hat_max:g}"
                 )
         set_(self, "adapt_dt_max", positive("adapt_dt_max", self.adapt_dt_max))
-        one_of("switching", self.switching, SWITCHING_FUNCTIONS)
-        set_(self, "epsilon", positive("epsilon", self.epsilon))
-        set_(self, "rho", in_open_interval("rho", self.rho, 0.0, 1.0))
-        one_of("saturation", self.saturation, SATURATION_FORMS)
-        set_(self, "tau_max", positive("tau_max", self.tau_max))
+        validate_switching(self)
+        validate_actuator(self)
         one_of("inverse_norm", self.inverse_norm, INVERSE_NORMS)
 
     @classmethod
