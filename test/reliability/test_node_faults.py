@@ -27,6 +27,9 @@ from .probes import H_NS, Injector, start_node, stop_proc, tvsmc
 COMMAND_TIMEOUT = 0.05
 STATE_TIMEOUT = 0.02
 REFERENCE_TIMEOUT = 0.3
+STALL_S = 10.0
+"""[wall s] longest wait for what the nodes publish after a SIGKILL (RELIABILITY.md D13: on a
+loaded machine the probe was seen to receive nothing for 0.5-1.5 s after a SIGKILL)."""
 
 
 @pytest.fixture(scope="module")
@@ -164,11 +167,20 @@ class TestRealtime:
         rt.procs["controller"].send_signal(signal.SIGKILL)
         rt.procs["controller"].wait(timeout=10)
         t_kill = rt.latest_state()
-        rt.inj.spin_for(0.5)
         limit = t_kill + int((COMMAND_TIMEOUT + 0.02) * 1e9)
-        late = [e for t, _, _, e in rt.inj.seen.states if t > limit]
-        assert len(late) > 200, "the plant stopped publishing without its controller"
-        assert all(np.array_equal(e, [0.0, 0.0]) for e in late), "torque held after command_timeout"
+
+        def late() -> list[np.ndarray]:
+            return [e for t, _, _, e in rt.inj.seen.states if t > limit]
+
+        # Wait for the samples instead of a fixed wall time (D13: after a SIGKILL the probe
+        # was seen to receive nothing for > 0.5 s on a loaded machine); what is checked is
+        # what the plant published, by its stamps.
+        waited = rt.inj.spin_until(lambda: len(late()) > 200, STALL_S)
+        assert waited, f"the plant stopped publishing without its controller ({len(late())})"
+        late_efforts = late()
+        assert all(np.array_equal(e, [0.0, 0.0]) for e in late_efforts), (
+            "torque held after command_timeout"
+        )
         t_restart = rt.latest_state()
         rt.restart("controller", "_restarted")
         ok = rt.inj.spin_until(lambda: len(rt.diags_after(t_restart)) > 1300, 60.0)
@@ -200,9 +212,12 @@ class TestRealtime:
         rt.procs["trajectory"].send_signal(signal.SIGKILL)
         rt.procs["trajectory"].wait(timeout=10)
         rt.procs.pop("trajectory")  # killed on purpose: no exit code to check
-        rt.inj.spin_for(1.5)
+        # 1.5 s of diagnostics by their stamps (waited for: D13, as in the test above)
+        ok = rt.inj.spin_until(lambda: len(rt.diags_after(t_kill + 1500 * H_NS)) > 0, STALL_S)
         rows = rt.diags_after(t_kill)
-        assert len(rows) > 500, "the controller stopped answering without a reference"
+        assert ok and len(rows) > 500, (
+            f"the controller stopped answering without a reference ({len(rows)} rows)"
+        )
         held = [t for t, r in rows if r["safe_hold"][0] == 1.0]
         assert held, "never held"
         # under load the hold was seen to start up to ~0.6 s after the kill (stamps vs the
@@ -287,11 +302,17 @@ class TestLockstep:
         run.procs["controller"].wait(timeout=10)
         run.inj.spin_for(0.3)
         t_kill = max(t for t, *_ in run.inj.seen.states)
-        run.inj.spin_for(1.0)
+
+        def resent() -> int:
+            return sum(1 for t, *_ in run.inj.seen.states if t == t_kill) - 1
+
+        # resend_timeout 0.2 s: >= 3 re-sends within about 1 s of plant wall time; waited for
+        # rather than timed (RELIABILITY.md D13: after a SIGKILL the probe was seen to receive
+        # nothing for > 0.5 s on a loaded machine)
+        ok = run.inj.spin_until(lambda: resent() >= 3, STALL_S)
+        assert ok, f"sample t={t_kill} re-sent {resent()} times in {STALL_S} s"
         waiting = [t for t, *_ in run.inj.seen.states if t > t_kill]
         assert waiting == [], "the plant advanced without a controller"
-        resent = sum(1 for t, *_ in run.inj.seen.states if t == t_kill)
-        assert resent >= 3, f"sample t={t_kill} re-sent {resent - 1} times in 1 s"
         assert "re-sending" in run.log("plant")
         run.restart("controller", "_restarted")
         ok = run.inj.spin_until(lambda: len(run.diags_after(t_kill + 500 * H_NS)) > 0, 60.0)
@@ -316,8 +337,10 @@ class TestLockstep:
         rec = start_node("recorder", run.params, run.env, run.logs,
                          extra=["-p", f"output:={bag}"], tag=tag)
         try:
+            # every subscription matched and receiving (under load, the recorder was once seen
+            # to get no /reference at all in 1.5 s of recording: discovery still under way)
             ready = run.inj.spin_until(
-                lambda: all(f"subscribed to {t} " in run.log(f"recorder{tag}") for t in TOPICS),
+                lambda: all(f"first message on {t}\n" in run.log(f"recorder{tag}") for t in TOPICS),
                 60.0,
             )
             assert ready, run.log(f"recorder{tag}")

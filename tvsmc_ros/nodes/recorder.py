@@ -199,12 +199,22 @@ class Recorder(Node):
         )
 
     def _callback(self, topic: str) -> Callable[..., None]:
+        """The raw-message callback of ``topic``; the first message is announced in the log
+        ("first message on <topic>": the subscription is matched and data flows)."""
         write = self._writer.write
         now = self._clock.now
+        waiting = [True]
+
+        def announce() -> None:
+            waiting[0] = False
+            self.get_logger().info(f"first message on {topic}")
+
         if self.executor_kind == "events":
 
             def on_raw(data: bytes) -> None:
                 write(topic, data, now().nanoseconds)
+                if waiting[0]:
+                    announce()
 
             return on_raw
 
@@ -216,6 +226,8 @@ class Recorder(Node):
                 info.get("source_timestamp"),
                 info.get("publication_sequence_number") or 0,
             )
+            if waiting[0]:
+                announce()
 
         return on_raw_info
 
