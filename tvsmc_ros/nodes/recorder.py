@@ -1,5 +1,9 @@
 """``recorder`` node: record topics' wire bytes into a rosbag2 MCAP bag (like ``ros2 bag record``).
 
+Log lines a user (or a test) can wait for: ``subscribed to <topic> [<type>] <qos>`` when a
+topic is discovered and subscribed, ``first message on <topic>`` when its first message is
+written (the subscription is matched and data flows).
+
 Parameters
 ----------
 output : str
