@@ -47,6 +47,8 @@ EXPERIMENT_TOPICS = (
 def experiment_topics(realtime: bool) -> tuple[str, ...]:
     """The topics recorded in this time mode."""
     return tuple(t for t in EXPERIMENT_TOPICS if not (realtime and t == "/clock"))
+
+
 START_ORDER = ("recorder", "trajectory", "controller", "plant")
 
 
@@ -258,6 +260,20 @@ def _run_graph(
                     + _tail(graph, "recorder")
                 )
             monitor.spin(0.1)
+        # The reference is latched (transient_local): its first window reaches the recorder
+        # as soon as that subscription is matched, so wait for it -- a recorder still
+        # discovering would miss the first windows (RELIABILITY.md D13).
+        while "/reference" in monitor.topics and (
+            "first message on /reference\n" not in graph.log("recorder")
+        ):
+            _check_alive(graph, expect_running=START_ORDER)
+            if interrupted[0]:
+                return
+            if time.monotonic() > deadline:
+                raise RunError(
+                    "the recorder received no /reference within 60 s:\n" + _tail(graph, "recorder")
+                )
+            monitor.spin(0.05)
         monitor.spin(0.3)  # let the endpoints match both ways before the first sample
         monitor.start_plant(timeout=30.0)
         t_end = time.monotonic() + timeout
