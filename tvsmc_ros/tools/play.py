@@ -203,11 +203,14 @@ class Player:
             self._clock_msg = Clock()
             self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC, PLAY_DEPTH)
 
+    def _publishers(self) -> list[Any]:
+        """Every publisher of the player, /clock's included."""
+        return list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
+
     def wait_subscribers(self, timeout_s: float) -> bool:
         """Wait until every publisher has a subscriber (or the timeout) ; True when they do."""
         deadline = time.monotonic() + timeout_s
-        pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
-        while any(p.get_subscription_count() == 0 for p in pubs):
+        while any(p.get_subscription_count() == 0 for p in self._publishers()):
             if time.monotonic() >= deadline:
                 return False
             time.sleep(0.01)
@@ -241,9 +244,8 @@ class Player:
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + timeout_s
-        pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
         acked = True
-        for pub in pubs:
+        for pub in self._publishers():
             left = max(0.0, deadline - time.monotonic())
             acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
         return acked

@@ -249,31 +249,8 @@ def _run_graph(
     failure: str | None = None
     try:
         graph.start()
-        deadline = time.monotonic() + 60.0
-        while not monitor.recorder_ready():
-            _check_alive(graph, expect_running=START_ORDER)
-            if interrupted[0]:
-                return
-            if time.monotonic() > deadline:
-                raise RunError(
-                    "the recorder did not subscribe to every topic within 60 s:\n"
-                    + _tail(graph, "recorder")
-                )
-            monitor.spin(0.1)
-        # The reference is latched (transient_local): its first window reaches the recorder
-        # as soon as that subscription is matched, so wait for it -- a recorder still
-        # discovering would miss the first windows (RELIABILITY.md D13).
-        while "/reference" in monitor.topics and (
-            "first message on /reference\n" not in graph.log("recorder")
-        ):
-            _check_alive(graph, expect_running=START_ORDER)
-            if interrupted[0]:
-                return
-            if time.monotonic() > deadline:
-                raise RunError(
-                    "the recorder received no /reference within 60 s:\n" + _tail(graph, "recorder")
-                )
-            monitor.spin(0.05)
+        if not _wait_for_recorder(graph, monitor, interrupted):
+            return
         monitor.spin(0.3)  # let the endpoints match both ways before the first sample
         monitor.start_plant(timeout=30.0)
         t_end = time.monotonic() + timeout
@@ -314,6 +291,33 @@ def _run_graph(
     if bad:
         details = "\n".join(_stop_failure(graph, n, c) for n, c in bad.items())
         raise RunError(f"nodes did not stop cleanly:\n{details}")
+
+
+def _wait_for_recorder(graph: Any, monitor: _Monitor, interrupted: list[bool]) -> bool:
+    """Wait (60 s in all) until the recorder has subscribed to every topic, then until it has
+    received the latched /reference (transient_local: its first window arrives as soon as that
+    subscription is matched; a recorder still discovering would miss the first windows,
+    RELIABILITY.md D13). False when interrupted; RunError when a node died or time ran out."""
+    deadline = time.monotonic() + 60.0
+    steps = (
+        (monitor.recorder_ready, "did not subscribe to every topic"),
+        (
+            lambda: (
+                "/reference" not in monitor.topics
+                or "first message on /reference\n" in graph.log("recorder")
+            ),
+            "received no /reference",
+        ),
+    )
+    for ready, failure in steps:
+        while not ready():
+            _check_alive(graph, expect_running=START_ORDER)
+            if interrupted[0]:
+                return False
+            if time.monotonic() > deadline:
+                raise RunError(f"the recorder {failure} within 60 s:\n" + _tail(graph, "recorder"))
+            monitor.spin(0.05)
+    return True
 
 
 def _stop_failure(graph: Any, name: str, code: int) -> str:
