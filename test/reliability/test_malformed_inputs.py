@@ -322,6 +322,25 @@ def test_reference_restart_backwards_is_taken_as_a_restart(loop: Loop) -> None:
     loop.window(loop.k + 1, WINDOW - loop.k - 1)
 
 
+def test_state_beyond_the_reference_is_answered_when_its_window_arrives(loop: Loop) -> None:
+    """Lockstep: a state past every window gets no command (the reference is not guessed);
+    the window that covers it, arriving later, gets it answered at once. Nothing else re-sends
+    the state here: without that answer a lockstep plant would wait for its re-send timeout."""
+    k = WINDOW + 10  # the current window ends at WINDOW - 1
+    t_ns = k * H_NS
+    q, dq = np.array([1.1, 1.4]), np.array([0.2, -0.3])
+    loop.inj.js_pub.publish(joint_state_msg(t_ns, NAMES, q, dq, [0.0, 0.0]))
+    loop.inj.spin_for(0.5)
+    assert loop.count(t_ns) == 0, "answered a state no reference covers"
+    assert "waiting for a reference at t=" + str(t_ns) in loop.tail()
+    loop.window(WINDOW, 200)  # covers WINDOW .. WINDOW + 199
+    assert loop.inj.spin_until(lambda: loop.count(t_ns) == 1, 5.0), loop.tail()
+    want = loop.expected(t_ns, q, dq)
+    np.testing.assert_allclose(loop.inj.seen.command_at(t_ns), want, rtol=1e-9, atol=1e-12)
+    loop.k = k
+    loop.good()  # and the loop goes on from there
+
+
 # --- the plant ----------------------------------------------------------------------------------
 
 

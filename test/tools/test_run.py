@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from rosbags.highlevel import AnyReader
 
 CLI = [sys.executable, "-m", "tvsmc_ros.tools.cli", "run"]
@@ -87,6 +88,13 @@ def test_lockstep_bag_loses_nothing(lockstep_run: Run) -> None:
         assert distinct[topic] == n + 1, (topic, distinct, counts)
         assert counts[topic] >= n + 1
     assert counts["/reference"] >= 1
+    # /clock complete because the plant offers it reliable (D14); the recorder adapts to it
+    meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())
+    offers = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+        for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]
+    }
+    assert [o["reliability"] for o in offers["/clock"]] == ["reliable"]
 
 
 def test_report_meets_prescribed_time(lockstep_run: Run) -> None:

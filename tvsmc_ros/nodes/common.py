@@ -16,6 +16,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
 
 __all__ = [
+    "CLOCK_PUB_QOS",
     "CLOCK_QOS",
     "LATEST_QOS",
     "REFERENCE_QOS",
@@ -35,14 +36,24 @@ REFERENCE_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
-#: /clock: best effort, depth 1, like rclcpp::ClockQoS and rclpy's TimeSource subscription. A
-#: reliable /clock costs the lockstep loop about 2x in round trips (bench: a reliable extra
-#: message to a third process per step); a lost /clock is harmless (the next one supersedes it,
-#: and no computation uses the clock: samples carry their stamps).
+#: /clock subscriptions: best effort, depth 1, like rclcpp::ClockQoS and rclpy's TimeSource
+#: (only the newest time matters to a node clock).
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: The lockstep plant's /clock publisher: reliable with a deep history, so that a reliable
+#: reader (the recorder, ``ros2 bag record``) gets every sample; best-effort readers (node
+#: clocks, CLOCK_QOS) match it too and cost it nothing extra. A best-effort /clock lost 0.1-1.8 %
+#: of its samples in 3 of 5 recorded 10 s runs on 2 cores; the reliable one costs such a run
+#: about 8 % of its steps/s (RELIABILITY.md, D14).
+CLOCK_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
 

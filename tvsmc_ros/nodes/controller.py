@@ -14,6 +14,8 @@ Per state sample
     3. look the reference up at the stamp (:mod:`tvsmc_ros.nodes.reference_lookup`): exact grid
        point, else (realtime only) 2nd-order Taylor within two periods; none: wait, no command.
        Lockstep never extrapolates, so a lockstep run is bit-identical to the offline simulator;
+       a lockstep state that waits for a reference is answered as soon as a window covering
+       it arrives (the plant is blocked on it);
     4. apply a pending parameter change / mode switch / re-arm, step the law, publish.
 
 Parameters
@@ -164,6 +166,7 @@ class ControllerNode(Node):
         self.rejected = 0
         self.answered = 0
         self._last: tuple[int, bytes] | None = None
+        self._unanswered: bytes | None = None  # lockstep: the state waiting for a reference
         self._ref_at = -1.0
         self.refs = ReferenceBuffer(0)
         self._epoch_ns: int | None = None
@@ -306,6 +309,11 @@ class ControllerNode(Node):
             self.refs.max_extrapolation_ns = 2 * self.period_ns
         self.refs.add(window)
         self._ref_at = time.monotonic()
+        if self._unanswered is not None:
+            # Lockstep: the plant waits for the answer to this state; answer it now instead of
+            # after the plant's re-send (resend_timeout, 0.5 s by default).
+            data, self._unanswered = self._unanswered, None
+            self._on_state(data)
 
     def _watchdog(self) -> None:
         """Realtime: no well-formed state for ``state_timeout`` s -> safe output (zero torque)."""
@@ -359,6 +367,7 @@ class ControllerNode(Node):
                 )
                 self._rearm = True  # the prescribed-time manoeuvre restarts from here
         ref = self._reference(state.q, state.t_ns, realtime)
+        self._unanswered = data if ref is None and not realtime else None
         if ref is None:
             return
         if self._pending is not None:

@@ -52,7 +52,7 @@ from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import to_ns
-from tvsmc_ros.nodes.common import CLOCK_QOS, LATEST_QOS, STREAM_QOS, make_executor
+from tvsmc_ros.nodes.common import CLOCK_PUB_QOS, LATEST_QOS, STREAM_QOS, make_executor
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare, declare_realtime_priority
 from tvsmc_ros.nodes.process import run_node, spin_loop
@@ -73,7 +73,7 @@ class PlantNode(Node):
         super().__init__("plant")
         self._read_parameters()
         self._clock_pub = (
-            self.create_publisher(Clock, "/clock", CLOCK_QOS) if self.lockstep else None
+            self.create_publisher(Clock, "/clock", CLOCK_PUB_QOS) if self.lockstep else None
         )
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_QOS)
         self._cmd_sub = self.create_subscription(
@@ -207,7 +207,7 @@ class PlantNode(Node):
     # --- publishing --------------------------------------------------------------------------
 
     def _publish_sample(self, t_ns: int, final: bool = False) -> None:
-        # The state first: it is what the controller waits for; /clock (best effort, every
+        # The state first: it is what the controller waits for; /clock (every
         # ``clock_every`` steps) goes out while the controller computes.
         self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
         self._sent_at = time.monotonic()
