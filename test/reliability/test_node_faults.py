@@ -215,8 +215,15 @@ class TestRealtime:
         # 1.5 s of diagnostics by their stamps (waited for: D13, as in the test above)
         ok = rt.inj.spin_until(lambda: len(rt.diags_after(t_kill + 1500 * H_NS)) > 0, STALL_S)
         rows = rt.diags_after(t_kill)
-        assert ok and len(rows) > 500, (
-            f"the controller stopped answering without a reference ({len(rows)} rows)"
+        # Kept answering: answers all through the 1.5 s, none of their stamps 0.5 s apart (a
+        # stopped controller leaves the rest of the window empty). Not a rate test: with both
+        # cores kept busy by two spin loops it answered 466 of the 1500 samples (LATEST_QOS
+        # skips the states it could not take in time).
+        stamps = sorted(t for t, _ in rows)
+        gaps = np.diff(np.array([t_kill, *stamps])) / 1e9
+        assert ok and len(rows) > 150 and gaps.max() < 0.5, (
+            f"the controller stopped answering without a reference ({len(rows)} rows, "
+            f"longest gap {gaps.max():.3f} s)"
         )
         held = [t for t, r in rows if r["safe_hold"][0] == 1.0]
         assert held, "never held"

@@ -7,8 +7,11 @@ services.
 
 Per state sample
     1. validate the JointState (names, lengths, finite values); a malformed, (realtime)
-       stale or older-than-answered one is counted in ``rejected_inputs`` and never answered
-       (a stamp back to 0 is a restarted plant: the law is reset and re-arms);
+       stale or future-stamped (more than ``state_timeout`` behind or ahead of the node
+       clock), or older-than-answered one is counted in ``rejected_inputs`` and never answered
+       (a stamp back to 0 is a restarted plant: the law is reset and re-arms; in realtime, a
+       last answered stamp ahead of the node clock means the clock was stepped back: the
+       state is answered and the manoeuvre re-armed; :func:`..core.timebase.state_stamp_verdict`);
     2. a stamp equal to the last answered one gets the cached command (no recompute: the
        adaptive state must not advance twice);
     3. look the reference up at the stamp (:mod:`tvsmc_ros.nodes.reference_lookup`): exact grid
@@ -71,6 +74,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
+from tvsmc_ros.core.timebase import state_stamp_verdict
 from tvsmc_ros.nodes.common import LATEST_QOS, REFERENCE_QOS, STREAM_QOS
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
@@ -340,23 +344,39 @@ class ControllerNode(Node):
         if self._starved:
             self._starved = False
             self.get_logger().info("joint states are back: re-arming from the current state")
-        if self._last is not None and state.t_ns == self._last[0]:
-            self._cmd_pub.publish(self._last[1])  # duplicate: cached answer, no recompute
+        realtime = self.time_mode == "realtime"
+        now = self.get_clock().now().nanoseconds if realtime else None
+        last = self._last[0] if self._last is not None else None
+        verdict = state_stamp_verdict(state.t_ns, last, now, int(self.state_timeout * 1e9))
+        if verdict == "duplicate" and self._last is not None:
+            self._cmd_pub.publish(self._last[1])  # cached answer, no recompute
             return
-        if self._last is not None and state.t_ns < self._last[0]:
-            if state.t_ns != 0:
-                self._reject(f"state stamp {state.t_ns} ns is older than the last answered")
-                return
+        if verdict in ("stale", "future"):
+            off = abs((now or 0) - state.t_ns) / 1e6
+            self._reject(
+                f"stale joint state ({off:.2f} ms old)"
+                if verdict == "stale"
+                else f"joint state stamped {off:.2f} ms in the future"
+            )
+            return
+        if verdict == "older":
+            self._reject(f"state stamp {state.t_ns} ns is older than the last answered")
+            return
+        if verdict == "restart":
             self.get_logger().info("state stamp back to 0: plant restarted, re-arming")
             self.ctrl.reset()
             self._last = None
             self._epoch_ns = None
-        realtime = self.time_mode == "realtime"
+        if verdict == "clock_back" and last is not None and self._epoch_ns is not None:
+            back = last - state.t_ns
+            self.get_logger().warning(
+                f"the clock went back {back / 1e6:.1f} ms: re-arming from the current state"
+            )
+            # the law's time goes on from the last answered state (one period later)
+            self._epoch_ns -= back + (self.period_ns or 1_000_000)
+            self._last = None
+            self._rearm = True
         if realtime:
-            age = self.get_clock().now().nanoseconds - state.t_ns
-            if age > self.state_timeout * 1e9:
-                self._reject(f"stale joint state ({age / 1e6:.2f} ms old)")
-                return
             if self._epoch_ns is None:
                 self._epoch_ns = state.t_ns
             if self._last is not None and state.t_ns - self._last[0] > self.state_timeout * 1e9:

@@ -23,8 +23,10 @@ realtime
     when the loop wakes up late by one or more periods it catches up by integrating the missed
     intervals with the held command and publishes only the newest sample. Stamps are
     ROS (system) time on the grid k h (start aligned to a multiple of h), so they fall on the
-    trajectory's grid. The latest command is held; when its stamp is older than
-    ``command_timeout`` the torque is zero.
+    trajectory's grid; when the system clock is stepped (NTP, a resumed virtual machine)
+    the stamps follow it by whole periods, the integration does not (its time is monotonic).
+    The latest command is held; when its stamp is older than ``command_timeout`` the torque
+    is zero.
 
 With ``wait_for_start`` the plant also waits for a call of its ``~/start`` service
 (std_srvs/Trigger) before step 0 (``tvsmc run`` starts it once the recorder is subscribed).
@@ -51,7 +53,7 @@ from tvsmc_ros.core.config import ConfigError, finite, one_of, positive
 from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
-from tvsmc_ros.core.timebase import to_ns
+from tvsmc_ros.core.timebase import follow_clock_step, to_ns
 from tvsmc_ros.nodes.common import CLOCK_PUB_QOS, LATEST_QOS, STREAM_QOS, make_executor
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare, declare_realtime_priority
@@ -328,6 +330,7 @@ class PlantNode(Node):
                 delay = due - time.monotonic_ns()
                 if delay > 0:
                     time.sleep(delay / 1e9)
+                epoch = self._follow_clock_step(epoch, mono0)
                 k_now = max(k + 1, (time.monotonic_ns() - mono0) // h)
                 if self.n_steps:
                     k_now = min(k_now, self.n_steps)
@@ -343,6 +346,26 @@ class PlantNode(Node):
         except Exception as exc:  # noqa: BLE001 - a dead loop must be reported, not silent
             self.get_logger().error(f"realtime loop stopped: {exc}")
             self.done = True
+
+    def _follow_clock_step(self, epoch: int, mono0: int) -> int:
+        """The stamp epoch, moved by whole periods when the system clock was stepped.
+
+        Deadlines are monotonic; stamps are system time. A step of the system clock (NTP, a
+        resumed virtual machine) would otherwise leave every stamp that far behind or ahead
+        of the other nodes' clocks: all states stale to the controller, for good
+        (:func:`tvsmc_ros.core.timebase.follow_clock_step`).
+        """
+        before = time.monotonic_ns()
+        ros_now = self.get_clock().now().nanoseconds
+        after = time.monotonic_ns()
+        moved = follow_clock_step(epoch, mono0, self.period_ns, before, ros_now, after)
+        if moved != epoch:
+            self.get_logger().warning(
+                f"the system clock moved {(moved - epoch) / 1e6:+.1f} ms against the monotonic "
+                "clock: state stamps follow it",
+                throttle_duration_sec=_WARN_PERIOD,
+            )
+        return moved
 
     def _publish_realtime(self, t_ns: int) -> None:
         self._published_ns = t_ns

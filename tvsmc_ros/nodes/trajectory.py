@@ -27,6 +27,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
@@ -106,7 +108,11 @@ class TrajectoryNode(Node):
             self.epoch_ns = -(-now // self.period_ns) * self.period_ns
             self.publish_window(self.epoch_ns // self.period_ns)
             check = max(self.points * self.period_ns / 1e9 / 10.0, 1e-3)
-            self.create_timer(check, self._on_timer)
+            # a steady timer: one on the system clock would not fire for as long as a
+            # backward step of that clock lasts (the check itself reads the system clock)
+            self.create_timer(
+                check, self._on_timer, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+            )
         self.get_logger().info(
             f"profile {self.profile}: {self.points} points every {self.period_ns} ns, "
             f"{self.time_mode}"
