@@ -353,13 +353,17 @@ class PlantNode(Node):
         Deadlines are monotonic; stamps are system time. A step of the system clock (NTP, a
         resumed virtual machine) would otherwise leave every stamp that far behind or ahead
         of the other nodes' clocks: all states stale to the controller, for good
-        (:func:`tvsmc_ros.core.timebase.follow_clock_step`).
+        (:func:`tvsmc_ros.core.timebase.follow_clock_step`). The held command is dropped
+        (zero torque until the controller answers a new stamp): after a backward step its
+        stamp would be ahead of every new sample, so it would be neither stale nor replaced.
         """
         before = time.monotonic_ns()
         ros_now = self.get_clock().now().nanoseconds
         after = time.monotonic_ns()
         moved = follow_clock_step(epoch, mono0, self.period_ns, before, ros_now, after)
         if moved != epoch:
+            with self._lock:
+                self._held = None  # it answers a stamp of the old epoch: zero until a new one
             self.get_logger().warning(
                 f"the system clock moved {(moved - epoch) / 1e6:+.1f} ms against the monotonic "
                 "clock: state stamps follow it",
