@@ -122,15 +122,6 @@ class Loop:
 
 
 @pytest.fixture(scope="module")
-def rclpy_ctx() -> Iterator[None]:
-    import rclpy
-
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
-@pytest.fixture(scope="module")
 def loop(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Loop]:
     tmp = tmp_path_factory.mktemp("malformed")
     params = write_params(tmp / "params.yaml", {"controller": {"mode": "rtvsmc"}})

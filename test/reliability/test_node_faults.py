@@ -32,15 +32,6 @@ STALL_S = 10.0
 loaded machine the probe was seen to receive nothing for 0.5-1.5 s after a SIGKILL)."""
 
 
-@pytest.fixture(scope="module")
-def rclpy_ctx() -> Iterator[None]:
-    import rclpy
-
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
 @dataclass
 class Run:
     params: Path

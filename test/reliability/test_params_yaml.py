@@ -27,6 +27,11 @@ NODE_CASES = [
     ("controller", "controller:\n  ros__parameters:\n    realtime_priority: -1\n", "priority"),
     ("trajectory", "trajectory:\n  ros__parameters:\n    preview_points: many\n", "preview_points"),
     ("recorder", "recorder:\n  ros__parameters:\n    flush_period: often\n", "flush_period"),
+    *[
+        (n, f"{n}:\n  ros__parameters:\n    time_mode: realtime\n    use_sim_time: true\n",
+         "use_sim_time")
+        for n in ("plant", "controller", "trajectory")
+    ],
     ("controller", "controller:\n  ros__parameters:\n    tf: [unclosed\n", "params"),
     ("controller", "- a\n- list\n", "params"),
 ]

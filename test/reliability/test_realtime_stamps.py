@@ -21,21 +21,14 @@ NAMES = ["joint1", "joint2"]
 
 
 @pytest.fixture(scope="module")
-def rclpy_ctx() -> Iterator[None]:
-    import rclpy
-
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
-@pytest.fixture(scope="module")
 def rt_controller(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Injector, Path]]:
     """A realtime controller alone; the test is its plant (states stamped with the system
     clock) and its trajectory node (one long window holding q = 1.25 rad)."""
     tmp = tmp_path_factory.mktemp("rt_controller")
-    # generous timeouts: what is tested is the stamp logic, not this machine's latency
-    ov = realtime_overrides(controller={"state_timeout": 0.5, "reference_timeout": 60.0})
+    # generous timeouts: what is tested is the stamp logic, not this machine's latency; the
+    # tests publish their next state well within state_timeout (else the controller's steady
+    # watchdog reports the outage, one more in rejected_inputs)
+    ov = realtime_overrides(controller={"state_timeout": 1.0, "reference_timeout": 60.0})
     params = write_params(tmp / "params.yaml", {"controller": ov["controller"]})
     inj = Injector("rt_controller_probe", states=False)
     proc = start_node("controller", params, ros_env, tmp / "logs")
@@ -86,7 +79,7 @@ def test_rt_future_stamped_state_is_refused_and_blocks_nothing(rt_controller) ->
     before = _rt_answer(inj, log)["rejected_inputs"][0]
     t_future = (time.time_ns() // H_NS + 1_000_000) * H_NS
     _rt_state(inj, t_future)
-    inj.spin_for(0.5)
+    inj.spin_for(0.3)
     assert inj.seen.command_at(t_future) is None, "answered a state stamped 1000 s ahead"
     after = _rt_answer(inj, log)  # and the next correct state is answered
     assert after["rejected_inputs"][0] == before + 1

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
 
 __all__ = [
+    "check_time_mode_clock",
     "CLOCK_PUB_QOS",
     "CLOCK_QOS",
     "LATEST_QOS",
@@ -95,3 +98,15 @@ def make_executor() -> rclpy.executors.Executor:
     from rclpy.experimental import EventsExecutor
 
     return EventsExecutor()
+
+
+def check_time_mode_clock(node: Node, time_mode: str) -> None:
+    """Refuse ``use_sim_time`` with ``time_mode: realtime`` (raises ConfigError).
+
+    Realtime stamps, deadlines and staleness tests are system time; with sim time and nobody
+    publishing /clock the node clock stays at 0, and every stamp looks minutes ahead of it.
+    """
+    if time_mode == "realtime" and bool(node.get_parameter("use_sim_time").value):
+        raise ConfigError(
+            "use_sim_time", True, "must be false with time_mode realtime (system clock)"
+        )

@@ -75,7 +75,12 @@ from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.timebase import state_stamp_verdict
-from tvsmc_ros.nodes.common import LATEST_QOS, REFERENCE_QOS, STREAM_QOS
+from tvsmc_ros.nodes.common import (
+    LATEST_QOS,
+    REFERENCE_QOS,
+    STREAM_QOS,
+    check_time_mode_clock,
+)
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
     DiagnosticsCodec,
@@ -134,6 +139,7 @@ class ControllerNode(Node):
         ]
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
+        check_time_mode_clock(self, self.time_mode)
         self.realtime_priority = declare_realtime_priority(self, "the executor thread")
         self.state_timeout = positive(
             "state_timeout",

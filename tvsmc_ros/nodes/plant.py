@@ -54,7 +54,13 @@ from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import follow_clock_step, to_ns
-from tvsmc_ros.nodes.common import CLOCK_PUB_QOS, LATEST_QOS, STREAM_QOS, make_executor
+from tvsmc_ros.nodes.common import (
+    CLOCK_PUB_QOS,
+    LATEST_QOS,
+    STREAM_QOS,
+    check_time_mode_clock,
+    make_executor,
+)
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare, declare_realtime_priority
 from tvsmc_ros.nodes.process import run_node, spin_loop
@@ -131,6 +137,7 @@ class PlantNode(Node):
         dq0 = declare(self, "initial_dq", [0.0, -2.0], "initial joint velocities [rad/s]")
         self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
         one_of("time_mode", self.time_mode, TIME_MODES)
+        check_time_mode_clock(self, self.time_mode)
         duration = finite("duration", declare(self, "duration", 0.0, "run length [s] (0: forever)"))
         if duration < 0:
             raise ConfigError("duration", duration, "must be >= 0 (0: forever)")
