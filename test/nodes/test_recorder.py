@@ -207,3 +207,64 @@ def test_refuses_existing_output_and_bad_parameters(ros_env, tmp_path: Path) -> 
         assert "Traceback" not in err
     assert [p.name for p in bag.iterdir()] == ["keep"]
     assert not (tmp_path / "n").exists()
+
+
+# A publisher with the nodes' stream profile (transient local): publishes N JointStates before
+# anyone subscribes, then waits until a subscriber has acknowledged them.
+EARLY_PUBLISHER = textwrap.dedent(
+    """
+    import sys, time
+    import rclpy
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+    from tvsmc_ros.nodes.common import STREAM_PUB_QOS
+
+    n_msgs = int(sys.argv[1])
+    rclpy.init()
+    node = rclpy.create_node("early_publisher")
+    pub = node.create_publisher(JointState, "/joint_states", STREAM_PUB_QOS)
+    for k in range(n_msgs):
+        js = JointState(name=["joint1", "joint2"], position=[0.001 * k, 0.0],
+                        velocity=[0.0, 0.0], effort=[])
+        js.header.stamp.sec, js.header.stamp.nanosec = k // 1000, (k % 1000) * 1_000_000
+        pub.publish(js)
+    print("published", flush=True)
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    ok = pub.wait_for_all_acked(Duration(seconds=10))
+    print(f"acked={ok}", flush=True)
+    time.sleep(0.5)
+    rclpy.shutdown()
+    """
+)
+
+
+def test_a_late_recorder_gets_what_the_stream_publishers_sent_before_it_matched(
+    ros_env, tmp_path: Path
+) -> None:
+    """D17: the nodes' stream publishers are transient local and the recorder asks for it when
+    every publisher offers it, so samples published before the match are in the bag."""
+    n = 300
+    pub = subprocess.Popen(
+        [sys.executable, "-c", EARLY_PUBLISHER, str(n)],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert pub.stdout is not None
+        assert pub.stdout.readline().strip() == "published"
+        bag = tmp_path / "late"
+        rec = start_recorder(ros_env, f"output:={bag}", f"topics:=[{JS_TOPIC}]")
+        try:
+            assert pub.stdout.readline().strip() == "acked=True"
+        finally:
+            stop(rec, signal.SIGINT)
+    finally:
+        out, err = pub.communicate(timeout=30)
+    assert pub.returncode == 0, err
+    with Reader(bag) as r:
+        (con,) = [c for c in r.connections if c.topic == JS_TOPIC]
+        assert con.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
+        stamps = [STORE.deserialize_cdr(raw, con.msgtype).header.stamp.nanosec
+                  for _, _, raw in r.messages(connections=[con])]
+    assert stamps == [k * 1_000_000 for k in range(n)]

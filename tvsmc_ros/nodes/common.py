@@ -23,6 +23,7 @@ __all__ = [
     "CLOCK_QOS",
     "LATEST_QOS",
     "REFERENCE_QOS",
+    "STREAM_PUB_QOS",
     "STREAM_QOS",
     "format_stamp_label",
     "make_executor",
@@ -52,21 +53,35 @@ CLOCK_QOS = QoSProfile(
 #: reader (the recorder, ``ros2 bag record``) gets every sample; best-effort readers (node
 #: clocks, CLOCK_QOS) match it too and cost it nothing extra. A best-effort /clock lost 0.1-1.8 %
 #: of its samples in 3 of 5 recorded 10 s runs on 2 cores; the reliable one costs such a run
-#: about 8 % of its steps/s (RELIABILITY.md, D14).
+#: about 8 % of its steps/s (RELIABILITY.md, D14). Transient local like STREAM_PUB_QOS.
 CLOCK_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: /joint_states, commands, diagnostics (subscriptions): reliable, volatile (a node that joins
+#: late must not work through old samples); a deep history so that a slower reader (recorder,
+#: test probe) loses nothing while it catches up (about 1 s at 1 kHz).
+STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
 
-#: /joint_states, commands, diagnostics: reliable, volatile; a deep history so that a slower
-#: reader (recorder, test probe) loses nothing while it catches up (about 1 s at 1 kHz).
-STREAM_QOS = QoSProfile(
+#: The same streams' publishers: transient local, so that a transient-local reader that
+#: matches a writer late (the recorder, which requests transient local when every publisher
+#: offers it, as rosbag2 does) still gets the writer's last ``depth`` samples: a recorded
+#: lockstep run lost the first ~50 samples of /joint_states, commands and diagnostics when
+#: the plant started before those writers had matched the recorder's readers (D17). Volatile
+#: readers match it and get no history.
+STREAM_PUB_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 

@@ -78,6 +78,7 @@ from tvsmc_ros.core.timebase import state_stamp_verdict
 from tvsmc_ros.nodes.common import (
     LATEST_QOS,
     REFERENCE_QOS,
+    STREAM_PUB_QOS,
     STREAM_QOS,
     check_time_mode_clock,
 )
@@ -183,9 +184,11 @@ class ControllerNode(Node):
         self._hold: np.ndarray | None = None
         self._warm_up()
         self._cmd_pub = self.create_publisher(
-            Float64MultiArray, "/effort_controller/commands", STREAM_QOS
+            Float64MultiArray, "/effort_controller/commands", STREAM_PUB_QOS
         )
-        self._diag_pub = self.create_publisher(Float64MultiArray, "/tvsmc/diagnostics", STREAM_QOS)
+        self._diag_pub = self.create_publisher(
+            Float64MultiArray, "/tvsmc/diagnostics", STREAM_PUB_QOS
+        )
         self.create_subscription(
             JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS, raw=True
         )

@@ -57,6 +57,7 @@ from tvsmc_ros.core.timebase import follow_clock_step, to_ns
 from tvsmc_ros.nodes.common import (
     CLOCK_PUB_QOS,
     LATEST_QOS,
+    STREAM_PUB_QOS,
     STREAM_QOS,
     check_time_mode_clock,
     make_executor,
@@ -83,7 +84,7 @@ class PlantNode(Node):
         self._clock_pub = (
             self.create_publisher(Clock, "/clock", CLOCK_PUB_QOS) if self.lockstep else None
         )
-        self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_QOS)
+        self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_PUB_QOS)
         self._cmd_sub = self.create_subscription(
             Float64MultiArray,
             "/effort_controller/commands",
