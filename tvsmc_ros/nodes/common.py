@@ -11,14 +11,11 @@ from __future__ import annotations
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
 
 __all__ = [
-    "check_time_mode_clock",
     "CLOCK_PUB_QOS",
     "CLOCK_QOS",
     "LATEST_QOS",
@@ -49,18 +46,6 @@ CLOCK_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-#: The lockstep plant's /clock publisher: reliable with a deep history, so that a reliable
-#: reader (the recorder, ``ros2 bag record``) gets every sample; best-effort readers (node
-#: clocks, CLOCK_QOS) match it too and cost it nothing extra. A best-effort /clock lost 0.1-1.8 %
-#: of its samples in 3 of 5 recorded 10 s runs on 2 cores; the reliable one costs such a run
-#: about 8 % of its steps/s (RELIABILITY.md, D14). Transient local like STREAM_PUB_QOS.
-CLOCK_PUB_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-
 #: /joint_states, commands, diagnostics (subscriptions): reliable, volatile (a node that joins
 #: late must not work through old samples); a deep history so that a slower reader (recorder,
 #: test probe) loses nothing while it catches up (about 1 s at 1 kHz).
@@ -84,6 +69,12 @@ STREAM_PUB_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+#: The lockstep plant's /clock publisher: the stream publishers' profile (reliable, transient
+#: local, 1000 deep), so that a reliable reader (the recorder, ``ros2 bag record``) gets every
+#: sample; best-effort readers (node clocks, CLOCK_QOS) match it too and cost it nothing extra.
+#: A best-effort /clock lost 0.1-1.8 % of its samples in 3 of 5 recorded 10 s runs on 2 cores;
+#: the reliable one costs such a run about 8 % of its steps/s (RELIABILITY.md, D14).
+CLOCK_PUB_QOS = STREAM_PUB_QOS
 
 #: Realtime inputs (controller's /joint_states, plant's commands): only the newest sample
 #: matters, so a backlog after a stall is dropped by the middleware instead of being worked off.
@@ -113,15 +104,3 @@ def make_executor() -> rclpy.executors.Executor:
     from rclpy.experimental import EventsExecutor
 
     return EventsExecutor()
-
-
-def check_time_mode_clock(node: Node, time_mode: str) -> None:
-    """Refuse ``use_sim_time`` with ``time_mode: realtime`` (raises ConfigError).
-
-    Realtime stamps, deadlines and staleness tests are system time; with sim time and nobody
-    publishing /clock the node clock stays at 0, and every stamp looks minutes ahead of it.
-    """
-    if time_mode == "realtime" and bool(node.get_parameter("use_sim_time").value):
-        raise ConfigError(
-            "use_sim_time", True, "must be false with time_mode realtime (system clock)"
-        )

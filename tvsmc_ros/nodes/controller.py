@@ -80,7 +80,6 @@ from tvsmc_ros.nodes.common import (
     REFERENCE_QOS,
     STREAM_PUB_QOS,
     STREAM_QOS,
-    check_time_mode_clock,
 )
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
@@ -95,13 +94,13 @@ from tvsmc_ros.nodes.params import (
     declare,
     declare_config,
     declare_realtime_priority,
+    declare_time_mode,
     values_of,
 )
 from tvsmc_ros.nodes.process import run_node
 from tvsmc_ros.nodes.realtime import request_realtime_priority
 from tvsmc_ros.nodes.reference_lookup import ReferenceBuffer, ReferenceSample
 
-TIME_MODES = ("lockstep", "realtime")
 #: Parameters whose change re-arms the manoeuvre from the current state (a ``mode`` change
 #: re-arms unless the new law shares the surface: see :meth:`ControllerNode._switch`).
 REARM_ON = frozenset({"tf", "n", "p"})
@@ -138,9 +137,7 @@ class ControllerNode(Node):
             str(v)
             for v in declare(self, "joint_names", ["joint1", "joint2"], "joint names, in order")
         ]
-        self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
-        one_of("time_mode", self.time_mode, TIME_MODES)
-        check_time_mode_clock(self, self.time_mode)
+        self.time_mode = declare_time_mode(self)
         self.realtime_priority = declare_realtime_priority(self, "the executor thread")
         self.state_timeout = positive(
             "state_timeout",

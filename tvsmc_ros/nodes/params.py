@@ -18,7 +18,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.core.config import ConfigError, one_of
 from tvsmc_ros.core.controllers import CONTROLLERS, TVSMCConfig
 
 #: Controller modes the node accepts -> their config dataclass (the core registry, so a mode
@@ -169,6 +169,26 @@ def declare_realtime_priority(node: Node, thread: str) -> int:
     if not isinstance(priority, int) or not 0 <= priority <= 99:
         raise ConfigError("realtime_priority", priority, "must be an integer in 0..99")
     return priority
+
+
+#: The nodes' ``time_mode`` values (ARCHITECTURE.md, "Time modes").
+TIME_MODES = ("lockstep", "realtime")
+
+
+def declare_time_mode(node: Node) -> str:
+    """The read-only ``time_mode`` parameter, one of :data:`TIME_MODES`; refuses
+    ``use_sim_time`` with ``realtime`` (raises ConfigError).
+
+    Realtime stamps, deadlines and staleness tests are system time; with sim time and nobody
+    publishing /clock the node clock stays at 0, and every stamp looks minutes ahead of it.
+    """
+    mode = str(declare(node, "time_mode", "lockstep", "lockstep or realtime"))
+    one_of("time_mode", mode, TIME_MODES)
+    if mode == "realtime" and bool(node.get_parameter("use_sim_time").value):
+        raise ConfigError(
+            "use_sim_time", True, "must be false with time_mode realtime (system clock)"
+        )
+    return mode
 
 
 def values_of(params: Sequence[Parameter]) -> dict[str, Any]:

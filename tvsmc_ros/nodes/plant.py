@@ -59,11 +59,10 @@ from tvsmc_ros.nodes.common import (
     LATEST_QOS,
     STREAM_PUB_QOS,
     STREAM_QOS,
-    check_time_mode_clock,
     make_executor,
 )
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
-from tvsmc_ros.nodes.params import declare, declare_realtime_priority
+from tvsmc_ros.nodes.params import declare, declare_realtime_priority, declare_time_mode
 from tvsmc_ros.nodes.process import run_node, spin_loop
 from tvsmc_ros.nodes.realtime import (
     lower_timer_slack,
@@ -71,7 +70,6 @@ from tvsmc_ros.nodes.realtime import (
     shorten_gil_switch_interval,
 )
 
-TIME_MODES = ("lockstep", "realtime")
 _WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
 
 
@@ -136,9 +134,7 @@ class PlantNode(Node):
         ]
         q0 = declare(self, "initial_q", [1.0, 1.5], "initial joint positions [rad]")
         dq0 = declare(self, "initial_dq", [0.0, -2.0], "initial joint velocities [rad/s]")
-        self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
-        one_of("time_mode", self.time_mode, TIME_MODES)
-        check_time_mode_clock(self, self.time_mode)
+        self.time_mode = declare_time_mode(self)
         duration = finite("duration", declare(self, "duration", 0.0, "run length [s] (0: forever)"))
         if duration < 0:
             raise ConfigError("duration", duration, "must be >= 0 (0: forever)")

@@ -36,12 +36,10 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.core.trajectories import PROFILES, make_reference
-from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_QOS, check_time_mode_clock, time_to_ns
+from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_QOS, time_to_ns
 from tvsmc_ros.nodes.messages import reference_bytes
-from tvsmc_ros.nodes.params import declare
+from tvsmc_ros.nodes.params import declare, declare_time_mode
 from tvsmc_ros.nodes.process import run_node
-
-TIME_MODES = ("lockstep", "realtime")
 
 #: Options of each profile: name -> (default, description); parameters ``<profile>.<name>``.
 PROFILE_OPTIONS: dict[str, dict[str, tuple[Any, str]]] = {
@@ -94,9 +92,7 @@ class TrajectoryNode(Node):
                 self.joint_names,
                 f"must name the profile's {self.reference.n_joints} joints",
             )
-        self.time_mode = str(declare(self, "time_mode", "lockstep", "lockstep or realtime"))
-        one_of("time_mode", self.time_mode, TIME_MODES)
-        check_time_mode_clock(self, self.time_mode)
+        self.time_mode = declare_time_mode(self)
         self.published = 0
         self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_QOS)
         self.window_k0 = 0
