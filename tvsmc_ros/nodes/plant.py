@@ -320,7 +320,9 @@ class PlantNode(Node):
         lower_timer_slack()
         request_realtime_priority(self.realtime_priority, self.get_logger(), "loop thread")
         h = self.period_ns
-        sys_now = self.get_clock().now().nanoseconds
+        # The node clock is the system clock here (declare_time_mode refuses sim time in
+        # realtime): read it directly, 3 µs cheaper per read than rclpy's Clock.now().
+        sys_now = time.time_ns()
         epoch = -(-sys_now // h) * h + h  # next grid point after one period
         mono0 = time.monotonic_ns() + (epoch - sys_now)
         k = 0
@@ -362,7 +364,7 @@ class PlantNode(Node):
         stamp would be ahead of every new sample, so it would be neither stale nor replaced.
         """
         before = time.monotonic_ns()
-        ros_now = self.get_clock().now().nanoseconds
+        ros_now = time.time_ns()  # the node clock (see _realtime_loop), between the two reads
         after = time.monotonic_ns()
         moved = follow_clock_step(epoch, mono0, self.period_ns, before, ros_now, after)
         if moved != epoch:
