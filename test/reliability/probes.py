@@ -348,6 +348,23 @@ class Injector:
             )
         )
 
+    def controller_discovered(self) -> bool:
+        """The controller's publishers are discovered: commands (besides this injector's own
+        publisher) and diagnostics."""
+        return (
+            self.node.count_publishers("/effort_controller/commands") >= 2
+            and self.node.count_publishers("/tvsmc/diagnostics") >= 1
+        )
+
+    def controller_ready(self, log: Path) -> bool:
+        """A controller alone is ready for this injector's states: it logged ``ready``, its
+        state subscription matched this publisher and its publishers are discovered."""
+        return (
+            self.js_pub.get_subscription_count() > 0
+            and "ready" in log.read_text(errors="replace")
+            and self.controller_discovered()
+        )
+
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
         end = time.monotonic() + timeout
         while not cond() and time.monotonic() < end:

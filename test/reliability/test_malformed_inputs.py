@@ -130,15 +130,7 @@ def loop(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Loop]:
     mirror = build_controller("rtvsmc", TwoLinkArm.nominal("printed"), {})
     lp = Loop(proc, tmp / "logs" / "controller.log", inj, mirror)
     try:
-        matched = inj.spin_until(
-            lambda: inj.js_pub.get_subscription_count() > 0
-            and "ready" in lp.tail()
-            # the probe must also have discovered the controller's publishers (commands:
-            # the probe's own injector publisher + the controller's; diagnostics)
-            and inj.node.count_publishers("/effort_controller/commands") >= 2
-            and inj.node.count_publishers("/tvsmc/diagnostics") >= 1,
-            60.0,
-        )
+        matched = inj.spin_until(lambda: inj.controller_ready(lp.log), 60.0)
         assert matched, lp.tail()
         inj.spin_for(0.5)  # discovered is not yet matched both ways
         lp.window(0, WINDOW)

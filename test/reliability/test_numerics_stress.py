@@ -148,13 +148,7 @@ def test_controller_node_under_stress(ros_env, tmp_path: Path, case: str) -> Non
     try:
         # the controller's command and diagnostics publishers must be discovered by the probe
         # (besides its own injector publisher) before the 0.5 s run starts
-        def discovered() -> bool:
-            return (
-                probe.node.count_publishers("/effort_controller/commands") >= 2
-                and probe.node.count_publishers("/tvsmc/diagnostics") >= 1
-            )
-
-        assert probe.spin_until(discovered, 30.0), "controller never discovered"
+        assert probe.spin_until(probe.controller_discovered, 30.0), "controller never discovered"
         probe.spin_for(1.0)
         procs["plant"] = start("plant", params, ros_env, tmp_path / "logs")
         ended = probe.spin_until(lambda: procs["plant"].poll() is not None, 60.0)

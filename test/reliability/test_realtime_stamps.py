@@ -34,13 +34,9 @@ def rt_controller(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Inject
     proc = start_node("controller", params, ros_env, tmp / "logs")
     log = tmp / "logs" / "controller.log"
     try:
-        assert inj.spin_until(
-            lambda: inj.js_pub.get_subscription_count() > 0
-            and "ready" in log.read_text(errors="replace")
-            and inj.node.count_publishers("/effort_controller/commands") >= 2
-            and inj.node.count_publishers("/tvsmc/diagnostics") >= 1,
-            60.0,
-        ), log.read_text(errors="replace")
+        assert inj.spin_until(lambda: inj.controller_ready(log), 60.0), log.read_text(
+            errors="replace"
+        )
         inj.spin_for(0.5)
         k0 = time.time_ns() // H_NS - 100
         points = 30_000  # 30 s of grid points
