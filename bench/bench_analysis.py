@@ -16,7 +16,9 @@ large bag; peak RSS of this process and of the largest worker reported apart). A
 measurements run ``--repeat`` rounds, interleaved, and the best of each is compared (on a
 shared machine the load varies within a run); CPU seconds are reported too (workers included).
 
-Prints figures and the ratio against the faster baseline (target >= 50x).
+A ceiling is measured too: the chunks decompressed and CRC-checked on all CPUs with no decoding
+(what any reader of this bag must do first). Prints figures, the ratio against the faster
+baseline (target >= 50x) and the fraction of the ceiling reached.
 
 Usage: ``python bench/bench_analysis.py [--minutes 60] [--keep DIR] [--repeat 3]``
 """
@@ -31,6 +33,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import BinaryIO
@@ -471,6 +474,47 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
     }
 
 
+def measure_ceiling(path: Path) -> dict[str, float]:
+    """Decompression + CRC check of every chunk, no decoding, on all CPUs (one thread each:
+    zstd and zlib.crc32 release the GIL): what the reader must do before it decodes anything,
+    so the most any decoder of these chunks can reach on this machine [messages/s]."""
+    import zlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tvsmc_ros.bag.reader import _ChunkRef, open_bag
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    with open_bag(path) as bag:
+        total = sum(t.count for t in bag.topics().values())
+        (mf,) = bag._files  # the bench bag is one file; its chunk index (summary)
+        local = threading.local()
+
+        def one(ref: _ChunkRef) -> int:
+            if not hasattr(local, "d"):
+                local.d = zstandard.ZstdDecompressor()
+            raw = mf.read_at(ref.data_offset, ref.data_len)
+            out = (
+                raw
+                if ref.compression == ""
+                else local.d.decompress(raw, max_output_size=ref.uncompressed_size)
+            )
+            if ref.crc and zlib.crc32(out) != ref.crc:
+                raise SystemExit("CRC mismatch")
+            return len(out)
+
+        with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+            nbytes = sum(pool.map(one, mf.chunks))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {
+        "messages": float(total),
+        "msgs_per_s": total / wall,
+        "msgs_per_cpu_s": total / cpu,
+        "mb": nbytes / 1e6,
+        "seconds": wall,
+    }
+
+
 def _sample_raw(path: Path, n: int) -> list[tuple[str, str, bytes]]:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from tvsmc_ros.bag.reader import open_bag
@@ -532,10 +576,16 @@ def _child(mode: str, path: Path, n: int) -> dict[str, float]:
     return json.loads(res.stdout)
 
 
-_MODES = ("ours_serial", "ours", "rosbags", "mcap_ros2")
+_MODES = ("ours_serial", "ours", "rosbags", "mcap_ros2", "ceiling")
 
 
 def _describe(mode: str, f: dict[str, float]) -> str:
+    if mode == "ceiling":
+        return (
+            f"ceiling: decompression + CRC only, no decoding, {os.cpu_count()} threads: "
+            f"{f['mb']:,.0f} MB in {f['seconds']:.2f} s = {f['msgs_per_s']:,.0f} msgs/s; "
+            f"load {f['load']:.1f}"
+        )
     if mode == "rosbags":
         what = "rosbags deserialize_cdr per message (I/O excluded)"
     elif mode == "mcap_ros2":
@@ -572,9 +622,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--compression", choices=("zstd", "none"), default="zstd", help="chunk compression"
     )
-    p.add_argument(
-        "--child", choices=("ours", "ours_serial", "rosbags", "mcap_ros2"), help=argparse.SUPPRESS
-    )
+    p.add_argument("--child", choices=_MODES, help=argparse.SUPPRESS)
     p.add_argument("--bag", type=Path, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
@@ -583,6 +631,7 @@ def main(argv: list[str] | None = None) -> int:
             "ours_serial": lambda: measure_ours(args.bag, workers=0),
             "rosbags": lambda: measure_rosbags(args.bag, args.sample),
             "mcap_ros2": lambda: measure_mcap_ros2(args.bag, args.sample),
+            "ceiling": lambda: measure_ceiling(args.bag),
         }[args.child]
         print(json.dumps(fn()))
         return 0
@@ -618,6 +667,11 @@ def main(argv: list[str] | None = None) -> int:
             f"ratio {mode} / faster baseline = {f['msgs_per_s'] / base:.1f}x wall-clock, "
             f"{f['messages'] / f['cpu_s'] / base_cpu:.1f}x per CPU second"
         )
+    ceiling = best["ceiling"]["msgs_per_s"]
+    print(
+        f"ceiling / faster baseline = {ceiling / base:.1f}x: no decoder of these chunks can "
+        f"beat it here; ours = {best['ours']['msgs_per_s'] / ceiling:.0%} of the ceiling"
+    )
     ratio = best["ours"]["msgs_per_s"] / base
     print(
         f"ratio ours / faster baseline = {ratio:.1f}x (target >= 50x): "

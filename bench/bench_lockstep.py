@@ -6,7 +6,21 @@ trajectory, controller) runs the paper scenario in lockstep; its rate comes from
 "done after N steps in X wall s" line. Prints both figures, the ratio and the real-time factor
 at the 1 kHz control rate (targets: >= 70 % of the ping-pong, >= 2x real time).
 
+Floor (measured in every round; ``--no-floor`` skips it): the graph's message pattern with
+nothing else, in bare rclpy (no tvsmc_ros node code, no computation): a parent publishes a
+JointState and a /clock per step and waits for the answer; a child with ``use_sim_time`` (so
+its clock subscribes /clock, as the controller's does) answers each state with a command and a
+diagnostics Float64MultiArray of the controller's size; a third process with ``use_sim_time``
+does nothing but take /clock (the trajectory node's share). Messages are serialized once and
+published as bytes, with the nodes' QoS profiles. The graph cannot beat this figure; the ratio
+floor / ping-pong is the best that any node code could reach on this machine with the topics
+the issue asks for.
+
+Each round also prints the CPU time the VM's host stole during it (/proc/stat): rounds with
+seconds of steal measure the host, not this code.
+
 Usage: python bench/bench_lockstep.py [--round-trips 3000] [--duration 3.0] [--repeat 2]
+                                      [--no-floor] [--clock-period 0.01]
 DDS stays on localhost (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); ROS_DOMAIN_ID defaults to 218.
 """
 
@@ -32,6 +46,17 @@ sys.path.insert(0, str(REPO))
 from tvsmc_ros.graph import Graph, write_params  # noqa: E402
 
 PING, PONG = "/bench/ping", "/bench/pong"
+
+
+def steal_s() -> float:
+    """CPU time stolen from this VM by its host so far, all CPUs [s] (/proc/stat; 0 if none).
+    Printed per round: on a shared host a round with seconds of steal measures the host."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            fields = fh.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
 
 
 def pong() -> int:
@@ -108,6 +133,131 @@ def ping_pong(round_trips: int) -> float:
     return rate
 
 
+FLOOR_STATE, FLOOR_CMD, FLOOR_DIAG = "/bench/state", "/bench/cmd", "/bench/diag"
+
+
+def _floor_bytes() -> dict[str, bytes]:
+    """The floor's messages, serialized once, of the graph's sizes (2 joints; 16 diagnostics
+    rows; the commands' and diagnostics' layout labels)."""
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    def multi(dims: list[str], n: int) -> Float64MultiArray:
+        layout = MultiArrayLayout(
+            dim=[MultiArrayDimension(label=d, size=1, stride=1) for d in dims]
+        )
+        return Float64MultiArray(layout=layout, data=[0.5] * n)
+
+    state = JointState(
+        name=["joint1", "joint2"], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.5, 0.6]
+    )
+    state.header.stamp.sec, state.header.stamp.nanosec = 12, 345_000_000
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 12, 345_000_000
+    stamp = "stamp=12.345000000"
+    fields = (
+        "fields=e1,e2,s,z,tau_unsat,tau_cmd,saturated,t_manoeuvre,tf,tau_max,delta,d0,d1,d2,"
+        "rejected_inputs,safe_hold"
+    )
+    return {
+        "state": serialize_message(state),
+        "clock": serialize_message(clock),
+        "cmd": serialize_message(multi(["joint", stamp], 2)),
+        "diag": serialize_message(
+            multi(
+                [fields, "joints=joint1,joint2", stamp, "controller=rtvsmc", "gravity=printed"], 32
+            )
+        ),
+    }
+
+
+def floor_child(role: str) -> int:
+    """Child of the floor: ``controller`` answers each state with a command and diagnostics;
+    ``trajectory`` only has a sim-time clock (it takes /clock)."""
+    import rclpy
+    from baseline import spin_bare
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from tvsmc_ros.nodes.common import STREAM_PUB_QOS, STREAM_QOS
+
+    rclpy.init()
+    node = rclpy.create_node(
+        f"floor_{role}", parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
+    if role == "controller":
+        raw = _floor_bytes()
+        cmd = node.create_publisher(Float64MultiArray, FLOOR_CMD, STREAM_PUB_QOS)
+        diag = node.create_publisher(Float64MultiArray, FLOOR_DIAG, STREAM_PUB_QOS)
+
+        def answer(_data: bytes) -> None:
+            cmd.publish(raw["cmd"])
+            diag.publish(raw["diag"])
+
+        node.create_subscription(JointState, FLOOR_STATE, answer, STREAM_QOS, raw=True)
+    return spin_bare(node)
+
+
+def floor_rate(steps: int) -> float:
+    """Steps/s of the message-pattern floor (see the module docstring)."""
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from tvsmc_ros.nodes.common import CLOCK_PUB_QOS, STREAM_PUB_QOS, STREAM_QOS, make_executor
+
+    children = [
+        subprocess.Popen([sys.executable, __file__, "--floor-child", role], env=dict(os.environ))
+        for role in ("controller", "trajectory")
+    ]
+    raw = _floor_bytes()
+    rclpy.init()
+    node = rclpy.create_node("floor_plant")
+    state = node.create_publisher(JointState, FLOOR_STATE, STREAM_PUB_QOS)
+    clock = node.create_publisher(Clock, "/clock", CLOCK_PUB_QOS)
+    got = [0]
+    node.create_subscription(
+        Float64MultiArray,
+        FLOOR_CMD,
+        lambda _d: got.__setitem__(0, got[0] + 1),
+        STREAM_QOS,
+        raw=True,
+    )
+    executor = make_executor()
+    executor.add_node(node)
+
+    def send() -> None:
+        state.publish(raw["state"])  # the state first, as the plant does
+        clock.publish(raw["clock"])
+
+    deadline = time.monotonic() + 30.0
+    while clock.get_subscription_count() < 2 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    while got[0] == 0 and time.monotonic() < deadline:
+        send()
+        end = time.monotonic() + 0.2
+        while got[0] == 0 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+    got[0] = 0
+    t0 = time.monotonic()
+    for k in range(steps):
+        send()
+        while got[0] <= k:
+            executor.spin_once(timeout_sec=0.5)
+    rate = steps / (time.monotonic() - t0)
+    for child in children:
+        child.send_signal(2)
+    for child in children:
+        child.wait(10)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return rate
+
+
 def graph_rate(duration: float, clock_period: float | None = None) -> float:
     """Lockstep steps/s of the three-node graph over ``duration`` simulated seconds."""
     plant: dict[str, float] = {"duration": duration}
@@ -138,26 +288,44 @@ def main() -> int:
         default=None,
         help="plant clock_period [s] (default: params.yaml's, /clock every step)",
     )
+    ap.add_argument(
+        "--no-floor", action="store_true", help="skip the message-pattern floor measurement"
+    )
     ap.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--floor-child", choices=("controller", "trajectory"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.pong:
         return pong()
-    raw, closed = [], []
+    if args.floor_child:
+        return floor_child(args.floor_child)
+    raw, floor, closed = [], [], []
     for i in range(args.repeat):
+        stolen = steal_s()
         raw.append(ping_pong(args.round_trips))
+        if not args.no_floor:
+            floor.append(floor_rate(args.round_trips))
         closed.append(graph_rate(args.duration, args.clock_period))
+        floor_txt = "" if args.no_floor else f" | message-pattern floor {floor[-1]:8.0f} steps/s"
         print(
-            f"run {i + 1}: raw ping-pong {raw[-1]:8.0f} round trips/s | "
-            f"lockstep graph {closed[-1]:8.0f} steps/s",
+            f"run {i + 1}: raw ping-pong {raw[-1]:8.0f} round trips/s{floor_txt} | "
+            f"lockstep graph {closed[-1]:8.0f} steps/s | CPU steal {steal_s() - stolen:.2f} s",
             flush=True,
         )
     best_raw, best_graph = max(raw), max(closed)
     print(f"raw ping-pong (best of {args.repeat}): {best_raw:.0f} round trips/s")
+    if floor:
+        best_floor = max(floor)
+        print(
+            f"message-pattern floor (best of {args.repeat}): {best_floor:.0f} steps/s "
+            f"= {best_floor / best_raw:.1%} of the ping-pong (the most any node code could reach)"
+        )
     print(
         f"lockstep graph (best of {args.repeat}): {best_graph:.0f} steps/s "
         f"= {best_graph / 1000.0:.2f}x real time at 1 kHz (target >= 2x)"
     )
     print(f"ratio graph / raw ping-pong: {best_graph / best_raw:.1%} (target >= 70 %)")
+    if floor:
+        print(f"ratio graph / floor: {best_graph / best_floor:.1%}")
     return 0
 
 

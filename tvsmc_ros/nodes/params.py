@@ -14,7 +14,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, Field, fields
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -184,11 +189,27 @@ def declare_time_mode(node: Node) -> str:
     """
     mode = str(declare(node, "time_mode", "lockstep", "lockstep or realtime"))
     one_of("time_mode", mode, TIME_MODES)
-    if mode == "realtime" and bool(node.get_parameter("use_sim_time").value):
+    sim = bool(node.get_parameter("use_sim_time").value)
+    if mode == "realtime" and sim:
         raise ConfigError(
             "use_sim_time", True, "must be false with time_mode realtime (system clock)"
         )
+    node.add_on_set_parameters_callback(lambda params: _keep_use_sim_time(params, sim))
     return mode
+
+
+def _keep_use_sim_time(params: Sequence[Parameter], sim: bool) -> SetParametersResult:
+    """Refuse a runtime change of ``use_sim_time``: the clock a node follows is chosen with its
+    ``time_mode`` at startup (a lockstep trajectory node follows /clock through its node clock;
+    the plant sets its own). rclpy's TimeSource would otherwise switch the clock mid-run."""
+    for p in params:
+        if p.name == "use_sim_time" and p.value != sim:
+            return SetParametersResult(
+                successful=False,
+                reason=f"use_sim_time: {p.value!r} refused: fixed at startup with time_mode "
+                f"(stays {sim})",
+            )
+    return SetParametersResult(successful=True)
 
 
 def values_of(params: Sequence[Parameter]) -> dict[str, Any]:

@@ -43,7 +43,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import rclpy
+from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -82,6 +84,15 @@ class PlantNode(Node):
         self._clock_pub = (
             self.create_publisher(Clock, "/clock", CLOCK_PUB_QOS) if self.lockstep else None
         )
+        self._own_clock = self.lockstep and bool(self.get_parameter("use_sim_time").value)
+        if self._own_clock:
+            # The plant is the time source: with use_sim_time its node clock is set from the
+            # time it publishes, when it publishes it, instead of from its own /clock through
+            # DDS (rclpy's TimeSource subscription). That loopback reader cost every /clock
+            # publish a delivery and the plant a callback per step: -25 % steps/s on the bare
+            # message pattern (bench/bench_lockstep.py, ARCHITECTURE.md "Time modes").
+            self._time_source.detach_node()  # drops the /clock subscription, keeps ROS time on
+            self._set_node_time(0)
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_PUB_QOS)
         self._cmd_sub = self.create_subscription(
             Float64MultiArray,
@@ -221,6 +232,14 @@ class PlantNode(Node):
             final or (t_ns // self.period_ns) % self.clock_every == 0
         ):
             self._clock_pub.publish(clock_bytes(t_ns))
+            if self._own_clock:
+                self._set_node_time(t_ns)
+
+    def _set_node_time(self, t_ns: int) -> None:
+        """Set this node's sim-time clock to ``t_ns`` [ns] (what /clock has just said)."""
+        self.get_clock().set_ros_time_override(
+            RosTime(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
+        )
 
     # --- lockstep ----------------------------------------------------------------------------
 

@@ -9,7 +9,10 @@ lockstep
     The reference time is the plant's time (epoch 0), so points are ``sample(k h)`` exactly as
     the offline simulator evaluates them. The first window (k = 0) is published at start; on
     ``/clock`` the next window, starting at the clock's grid point, is published when the clock
-    passes the middle of the current one (or jumps backwards, e.g. a restarted plant).
+    passes the middle of the current one (or jumps backwards, e.g. a restarted plant). With
+    ``use_sim_time`` (the default) the node acts on its sim-time clock's updates (a jump
+    callback), without a /clock subscription of its own; without it, it subscribes /clock.
+    ``use_sim_time`` is fixed at startup.
 realtime
     The reference starts at the node's start (epoch = the next multiple of h of ROS time); a
     timer on the node clock publishes the next window when the clock passes the middle of the
@@ -28,7 +31,8 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
+from rclpy.clock import ClockType, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
@@ -98,7 +102,21 @@ class TrajectoryNode(Node):
         self.window_k0 = 0
         if self.time_mode == "lockstep":
             self.epoch_ns = 0
-            self.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
+            if self.get_parameter("use_sim_time").value:
+                # The node clock already follows /clock (rclpy's TimeSource): act on its
+                # updates instead of a second /clock subscription. Every reader of /clock
+                # costs the plant's publish and this process a delivery per step (measured:
+                # 62 vs 23 us CPU per /clock sample here; ARCHITECTURE.md "Time modes").
+                self._jump = self.get_clock().create_jump_callback(
+                    JumpThreshold(
+                        min_forward=Duration(nanoseconds=1),
+                        min_backward=Duration(nanoseconds=-1),
+                        on_clock_change=False,
+                    ),
+                    post_callback=self._on_time_jump,
+                )
+            else:  # a lockstep node on the system clock: follow /clock itself
+                self.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
             self.publish_window(0)
         else:
             now = self.get_clock().now().nanoseconds
@@ -134,7 +152,14 @@ class TrajectoryNode(Node):
         return t_ns < start or t_ns >= start + (self.points // 2) * self.period_ns
 
     def _on_clock(self, msg: Clock) -> None:
-        t_ns = time_to_ns(msg.clock)
+        self._follow(time_to_ns(msg.clock))
+
+    def _on_time_jump(self, _jump: TimeJump) -> None:
+        """The sim-time node clock moved (a /clock sample, forwards or back)."""
+        self._follow(self.get_clock().now().nanoseconds)
+
+    def _follow(self, t_ns: int) -> None:
+        """Lockstep: publish the window starting at ``t_ns`` [ns] when it is due."""
         if self._due(t_ns):
             self.publish_window(t_ns // self.period_ns)
 
