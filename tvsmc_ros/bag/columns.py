@@ -41,6 +41,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from tvsmc_ros.bag import row_kernels
 from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans, row_view
 
 __all__ = [
@@ -391,28 +392,40 @@ def _fits(plan: _Plan, row: NDArray[np.uint8]) -> bool:
 
 
 class _Rows2D:
-    """N messages of one length L in a byte buffer: row i is ``buf[offset + i*step :][:L]``.
+    """N messages of one length L in a byte buffer.
 
-    Evenly spaced messages (a regular recording) are a zero-copy strided view of the chunk;
+    With the compiled kernels (:mod:`tvsmc_ros.bag.row_kernels`) the messages stay where they
+    are, at ``starts``, whatever their spacing. Else row i is ``buf[offset + i*step :][:L]``:
+    evenly spaced messages (a regular recording) are a zero-copy strided view of the chunk,
     others are first gathered into a contiguous copy (``step = L``). Bounds are the caller's
-    check (the spans lie inside the buffer); the ``np.ndarray`` constructor re-checks them.
+    check (the spans lie inside the buffer); the kernels and the ``np.ndarray`` constructor
+    re-check them.
     """
 
-    __slots__ = ("buf", "offset", "step", "n", "length")
+    __slots__ = ("buf", "offset", "step", "n", "length", "starts")
 
     def __init__(
-        self, buf: NDArray[np.uint8], offset: int, step: int, n: int, length: int
+        self,
+        buf: NDArray[np.uint8],
+        offset: int,
+        step: int,
+        n: int,
+        length: int,
+        starts: NDArray[np.int64] | None = None,
     ) -> None:
         self.buf = buf
         self.offset = offset
         self.step = step
         self.n = n
         self.length = length
+        self.starts = starts
 
     @classmethod
     def of(cls, buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int) -> _Rows2D:
         """The messages of ``length`` bytes at ``starts`` of ``buf``."""
         n = starts.size
+        if row_kernels.ENABLED:
+            return cls(buf, 0, 0, n, length, np.ascontiguousarray(starts, dtype=np.int64))
         if n == 0:
             return cls(np.zeros(length, np.uint8), 0, length, 0, length)
         step = int(starts[1] - starts[0]) if n > 1 else length
@@ -423,11 +436,14 @@ class _Rows2D:
 
     def row(self, i: int) -> NDArray[np.uint8]:
         """Bytes of message ``i``."""
-        a = self.offset + i * self.step
+        a = int(self.starts[i]) if self.starts is not None else self.offset + i * self.step
         return self.buf[a : a + self.length]
 
     def take(self, keep: NDArray[np.bool_]) -> _Rows2D:
-        """The rows where ``keep`` is True (a contiguous copy)."""
+        """The rows where ``keep`` is True (a contiguous copy on the numpy path)."""
+        if self.starts is not None:
+            chosen = self.starts[keep]
+            return _Rows2D(self.buf, 0, 0, chosen.size, self.length, chosen)
         rows = self.at("u1", np.arange(self.length, dtype=np.int64))[keep]
         return _Rows2D(rows.reshape(-1), 0, self.length, rows.shape[0], self.length)
 
@@ -440,6 +456,13 @@ class _Rows2D:
         size = np.dtype(code).itemsize
         if self.n == 0 or offsets.size == 0:
             return np.empty((self.n, offsets.size), dtype=code)
+        if self.starts is not None:
+            if code == "<f8":
+                return _kernel(
+                    row_kernels.gather_f8, self.buf, self.starts, self.length, offsets
+                ).view("<f8")
+            rows = np.ascontiguousarray(row_view(self.buf, self.starts, self.length))
+            return _Rows2D(rows.reshape(-1), 0, self.length, self.n, self.length).at(code, offsets)
         every = np.ndarray(
             (self.n, self.length - size + 1),
             dtype=code,
@@ -450,8 +473,27 @@ class _Rows2D:
         return every[:, offsets]
 
 
+def _kernel(fn: Callable[..., NDArray], *args: object) -> NDArray:
+    """A row kernel's result; its bounds check (IndexError) becomes a BagError."""
+    try:
+        return fn(*args)
+    except IndexError as exc:
+        raise BagError(f"corrupt message layout: {exc}") from None
+
+
 def _matching(plan: _Plan, rows: _Rows2D) -> NDArray[np.bool_]:
     """Rows whose structure bytes equal the plan's and whose stamp digits are decimal digits."""
+    if rows.starts is not None and plan.word_code == "<u8":
+        return _kernel(
+            row_kernels.rows_match,
+            rows.buf,
+            rows.starts,
+            rows.length,
+            plan.word_offs,
+            plan.word_mask,
+            plan.word_ref,
+            plan.digit_offs,
+        )
     words = rows.at(plan.word_code, plan.word_offs)
     np.bitwise_and(words, plan.word_mask, out=words)
     ok = (words == plan.word_ref).all(axis=1)
@@ -465,19 +507,43 @@ def _extract(plan: _Plan, rows: _Rows2D) -> Arrays:
     t = plan.t
     e = "<" if t.little else ">"
     out: Arrays = {}
+    fast = rows.starts is not None and t.little
     for code, (names, offs) in plan.int_cols.items():
-        block = rows.at(code, offs).astype(np.int64)
+        if fast:
+            block = _kernel(
+                row_kernels.gather_int32, rows.buf, rows.starts, rows.length, offs, code[1] == "i"
+            )
+        else:
+            block = rows.at(code, offs).astype(np.int64)
         for i, name in enumerate(names):
             out[name] = block[:, i]
     floats = rows.at(e + "f8", plan.float_offs)
     for name, a, b in plan.float_split:
         out[name] = floats[:, a:b] if t.little else floats[:, a:b].astype(np.float64)
-    if plan.digit_split:
+    if t.little:
+        out[FLOAT_BLOCK] = floats  # every float kept, in the template's order
+    if plan.digit_split and fast:
+        for name, a, b in plan.digit_split:
+            out[name] = _kernel(
+                row_kernels.digits_value,
+                rows.buf,
+                rows.starts,
+                rows.length,
+                int(plan.digit_offs[a]),
+                b - a,
+            )
+    elif plan.digit_split:
         digits = rows.at("u1", plan.digit_offs).astype(np.int64) - 48
         for name, a, b in plan.digit_split:
             width = b - a
             out[name] = digits[:, a:b] @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
     return out
+
+
+FLOAT_BLOCK = "@floats"
+"""Key of the whole (N, K) block of kept floats in the arrays :func:`_extract` returns
+(little-endian layouts), beside its per-field views: a sink may reshape it instead of
+stacking the fields."""
 
 
 class Sink(Protocol):
@@ -827,7 +893,19 @@ class _TrajectorySink:
         n, rows, m = len(names), log_time.size, len(shape)
         head = _stamp_ns(arrays)
         fields = []
+        block_all = arrays.get(FLOAT_BLOCK)
+        if (
+            block_all is not None
+            and m
+            and n
+            and all(c[:3] == (n, n, n) and c[3] == 0 for c in shape)
+            and block_all.shape == (rows, 3 * m * n)
+        ):  # every point filled, no effort: the block is [point][field][joint]
+            per_point = block_all.reshape(rows, m, 3, n)
+            fields = [per_point[:, :, k, :] for k in range(3)]
         for k, f in enumerate(("positions", "velocities", "accelerations")):
+            if len(fields) == 3:
+                break
             if m and n and all(counts[k] == n for counts in shape):  # every point filled
                 fields.append(np.stack([arrays[f"{i}.{f}"] for i in range(m)], axis=1))
                 continue
@@ -1134,24 +1212,35 @@ def _load(bag: Bag, unit: Unit, wanted: list[str]) -> Iterator[ChunkData]:
 
 
 PREFETCH = 2
-"""Batches read and decompressed ahead of the decoding on the serial path (a thread)."""
+"""Batches read and decompressed ahead of the decoding on the serial path, per thread."""
+
+
+def _prefetch_threads() -> int:
+    """Threads that read and decompress ahead: the CPUs of this process, at most 2 (zstd and
+    CRC release the GIL; with the compiled row kernels decoding keeps up with two)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    return max(1, min(n, 2))
 
 
 def _prefetched(bag: Bag, units: Sequence[Unit], wanted: list[str]) -> Iterator[ChunkData]:
-    """The chunks of ``units`` in order; a helper thread reads and decompresses up to
-    :data:`PREFETCH` batches ahead while the caller decodes (zstd and the large numpy
-    gathers release the GIL, so both run at once on two CPUs). The thread is the only reader
-    of the file while this runs; an error surfaces here, in bag order."""
+    """The chunks of ``units`` in order; helper threads read (positional reads) and
+    decompress up to :data:`PREFETCH` batches each ahead while the caller decodes (zstd, the
+    CRC and the compiled kernels release the GIL). An error surfaces here, in bag order."""
     if len(units) < 2:
         for unit in units:
             yield from _load(bag, unit, wanted)
         return
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bag_prefetch") as pool:
+    threads = _prefetch_threads()
+    ahead = PREFETCH * threads
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="bag_prefetch") as pool:
         pending: deque[Future[list[ChunkData]]] = deque()
         try:
             for unit in units:
                 pending.append(pool.submit(lambda u: list(_load(bag, u, wanted)), unit))
-                if len(pending) > PREFETCH:
+                if len(pending) > ahead:
                     yield from pending.popleft().result()
             while pending:
                 yield from pending.popleft().result()
