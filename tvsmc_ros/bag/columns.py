@@ -18,11 +18,16 @@ Types: sensor_msgs/msg/JointState, std_msgs/msg/Float64MultiArray (layout dim la
 ``stamp=<sec>.<nanosec>`` label becomes the time stamp, its digits decoded column-wise),
 trajectory_msgs/msg/JointTrajectory (preview windows) and rosgraph_msgs/msg/Clock.
 
-Large bags are read by forked worker processes (decompression and decoding of batches of
-chunks), their rows handed to the collectors in bag order by the calling process, so serial and
-parallel reading give identical columns (see :func:`read_columns`).
-Memory: per process one batch of decompressed chunks (a few in flight on the parallel path)
-plus the columns kept, which are preallocated from the topics' message counts.
+Checks and value reads of a layout run in compiled kernels when numba is available
+(:mod:`tvsmc_ros.bag.row_kernels`, GIL released), else as the numpy gathers above.
+
+Serially, two helper threads read, decompress and decode batches of chunks ahead (what a
+worker process does, below) while the calling thread hands their rows to the collectors in
+bag order. Large bags may instead be read by forked worker processes, their rows handed over
+in bag order by the calling process, so every path gives identical columns (see
+:func:`read_columns`). Memory: a few batches in flight (:data:`BATCH_BYTES` each, decompressed,
+with their decoded rows) plus the columns kept, which are preallocated from the topics'
+message counts.
 """
 
 from __future__ import annotations
@@ -65,10 +70,13 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 NS = 1_000_000_000
 _STAMP_LABEL = re.compile(r"^stamp=(\d+)\.(\d{9})$")
 _TEMPLATE_ROUNDS = 8
-BATCH_BYTES = 1 << 20
-"""Decompressed chunks smaller than this are merged into batches of about this many bytes
-(amortises the fixed cost per decoding pass); larger chunks are decoded on their own, where
-evenly spaced messages are read through zero-copy strided views."""
+BATCH_BYTES = 8 << 20
+"""Decompressed chunks are merged into batches of about this many bytes (amortises the fixed
+cost per decoding pass, and the hand-over of each batch's rows from a helper thread to the
+collectors: 8 MB batches read the bench's 10-minute bag in 0.67-0.73 s against 0.86 s with
+1 MB ones, same run); a larger chunk is a batch of its own. With the row kernels messages are
+read where they lie; without them evenly spaced messages are zero-copy strided views and the
+others are copied out first."""
 
 Meta = tuple[object, ...]
 Item = tuple[object, ...]
@@ -1093,12 +1101,13 @@ def read_columns(
 ) -> dict[str, Columns]:
     """Decode the given topics of a bag column-wise, in one pass over its chunks.
 
-    Chunks are decompressed and decoded in batches (:data:`BATCH_BYTES`). On a large bag
-    (at least :data:`PARALLEL_MIN_BYTES` of wanted chunks) and a machine with several CPUs,
-    worker processes (``fork``) decompress and decode the batches while this process hands
-    their rows, in bag order, to the same collectors as the serial path: the result is
-    identical either way. Without ``fork`` or when a pool cannot be started (or breaks), the
-    remaining batches are read serially.
+    Chunks are decompressed and decoded in batches (:data:`BATCH_BYTES`). Serially, two
+    helper threads decompress and decode batches ahead while this thread hands their rows,
+    in bag order, to the collectors. On a large bag (at least :data:`PARALLEL_MIN_BYTES` of
+    wanted chunks) and a machine with at least :data:`PARALLEL_MIN_CPUS` CPUs, or when asked,
+    worker processes (``fork``) do the decoding instead: the result is identical either way.
+    Without ``fork`` or when a pool cannot be started (or breaks), the remaining batches are
+    read serially.
 
     Parameters
     ----------
@@ -1112,7 +1121,8 @@ def read_columns(
         ``data`` to keep (None keeps all), to bound memory on long recordings.
     workers : int, optional
         Worker processes; None takes ``$TVSMC_BAG_WORKERS`` when set, else the CPUs available
-        to this process on a large bag (else serial); 0 or 1 reads serially.
+        to this process on a large bag if there are :data:`PARALLEL_MIN_CPUS` or more (else
+        serial); 0 or 1 reads serially.
 
     Returns
     -------
@@ -1146,7 +1156,9 @@ def read_columns(
     caches: dict[str, dict[int, object]] = {topic: {} for topic in sinks}
     n_workers = _worker_count(workers, job)
     done = _run_parallel(job, n_workers) if n_workers > 1 else 0
-    for chunk in _prefetched(bag, job.units[done:], list(sinks)):
+    for chunk, calls in _read_ahead(bag, job.units[done:], list(sinks), _decoder(job)):
+        if calls is not None and _replay(job, calls):
+            continue  # decoded ahead by a helper thread
         for topic, spans in chunk.spans.items():
             sink = sinks[topic]
             where = f"{chunk.where} {topic}"
@@ -1163,6 +1175,11 @@ def read_columns(
 _AnySink = _JointStateSink | _MultiArraySink | _TrajectorySink | _ClockSink
 PARALLEL_MIN_BYTES = 48 << 20
 """Bags with fewer decompressed bytes of wanted chunks are read serially [bytes]."""
+PARALLEL_MIN_CPUS = 4
+"""Fewer CPUs: worker processes only when asked for. On 2 CPUs the serial path (its two
+helper threads decode while the caller collects; nothing is pickled) read the bench's
+10-minute bag in 0.68-0.81 s against 0.75-0.88 s with 2 worker processes, same runs. With
+more CPUs the processes can use them all (the threads share one GIL): not measured here."""
 _AHEAD = 3
 """Batches in flight per worker (bounds the memory of the parallel path)."""
 
@@ -1226,20 +1243,37 @@ def _prefetch_threads() -> int:
 
 
 def _prefetched(bag: Bag, units: Sequence[Unit], wanted: list[str]) -> Iterator[ChunkData]:
-    """The chunks of ``units`` in order; helper threads read (positional reads) and
-    decompress up to :data:`PREFETCH` batches each ahead while the caller decodes (zstd, the
-    CRC and the compiled kernels release the GIL). An error surfaces here, in bag order."""
+    """The chunks of ``units`` in order, read ahead by helper threads (:func:`_read_ahead`)."""
+    for chunk, _calls in _read_ahead(bag, units, wanted, None):
+        yield chunk
+
+
+def _read_ahead(
+    bag: Bag,
+    units: Sequence[Unit],
+    wanted: list[str],
+    decode: Callable[[ChunkData], Calls | None] | None,
+) -> Iterator[tuple[ChunkData, Calls | None]]:
+    """The chunks of ``units`` in order, each with ``decode(chunk)`` (None without ``decode``).
+
+    Helper threads read (positional reads), decompress and, with ``decode``, decode up to
+    :data:`PREFETCH` batches each ahead while the caller hands the rows on (zstd, the CRC and
+    the compiled row kernels release the GIL). An error surfaces here, in bag order."""
+
+    def load(unit: Unit) -> list[tuple[ChunkData, Calls | None]]:
+        return [(c, decode(c) if decode else None) for c in _load(bag, unit, wanted)]
+
     if len(units) < 2:
         for unit in units:
-            yield from _load(bag, unit, wanted)
+            yield from load(unit)
         return
     threads = _prefetch_threads()
     ahead = PREFETCH * threads
     with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="bag_prefetch") as pool:
-        pending: deque[Future[list[ChunkData]]] = deque()
+        pending: deque[Future[list[tuple[ChunkData, Calls | None]]]] = deque()
         try:
             for unit in units:
-                pending.append(pool.submit(lambda u: list(_load(bag, u, wanted)), unit))
+                pending.append(pool.submit(load, unit))
                 if len(pending) > ahead:
                     yield from pending.popleft().result()
             while pending:
@@ -1249,10 +1283,41 @@ def _prefetched(bag: Bag, units: Sequence[Unit], wanted: list[str]) -> Iterator[
                 f.cancel()
 
 
+def _decoder(job: _Job) -> Callable[[ChunkData], Calls | None]:
+    """``decode(chunk)`` for :func:`_read_ahead`: the chunk's prepared rows per topic (as a
+    worker process makes them, :func:`_work`), or None when the caller must decode it itself
+    (a walked chunk, which may declare channels, or a BagError, which the caller's own pass
+    raises in bag order). Stateless towards the sinks; one layout cache per thread."""
+    local = threading.local()
+
+    def decode(chunk: ChunkData) -> Calls | None:
+        if chunk.walked:
+            return None
+        caches = getattr(local, "caches", None)
+        if caches is None:
+            caches = local.caches = {topic: {} for topic in job.sinks}
+        per: list[tuple[str, str, list[Item] | Item]] = []
+        try:
+            for topic, spans in chunk.spans.items():
+                rec = _Recorder(job.sinks[topic])
+                per.append((topic, "items", rec.items))
+                where = f"{chunk.where} {topic}"
+                decode_spans(job.topics[topic], chunk.buf, spans, where, rec, caches[topic])
+                if isinstance(job.sinks[topic], _TrajectorySink):
+                    trimmed = _TrajectorySink.pretrim(rec.items)
+                    if trimmed is not None:
+                        per[-1] = (topic, "trimmed", trimmed)
+        except BagError:
+            return None
+        return [per]
+
+    return decode
+
+
 def _worker_count(workers: int | None, job: _Job) -> int:
     """Worker processes for the job: ``workers``, else ``$TVSMC_BAG_WORKERS``, else the CPUs
-    available on a large bag; 0 (serial) when below 2, without ``fork``, or in a daemonic
-    process (which may not have children)."""
+    available on a large bag when there are at least :data:`PARALLEL_MIN_CPUS`; 0 (serial)
+    when below 2, without ``fork``, or in a daemonic process (which may not have children)."""
     env = os.environ.get("TVSMC_BAG_WORKERS", "").strip()
     if workers is not None:
         n = workers
@@ -1265,6 +1330,8 @@ def _worker_count(workers: int | None, job: _Job) -> int:
             n = len(os.sched_getaffinity(0))
         except (AttributeError, OSError):
             n = os.cpu_count() or 1
+        if n < PARALLEL_MIN_CPUS:
+            return 0
     if n < 2 or "fork" not in multiprocessing.get_all_start_methods():
         return 0
     if multiprocessing.current_process().daemon:

@@ -21,7 +21,7 @@ import sys
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.core.jit import JIT_ENABLED, njit
+from tvsmc_ros.core.jit import JIT_ENABLED, njit, njit_nogil
 
 __all__ = ["ENABLED", "digits_value", "gather_f8", "gather_int32", "rows_match"]
 
@@ -60,7 +60,7 @@ def _u64(buf: NDArray[np.uint8], p: np.uint64) -> np.uint64:
     )
 
 
-@njit
+@njit_nogil
 def rows_match(
     buf: NDArray[np.uint8],
     starts: NDArray[np.int64],
@@ -111,7 +111,7 @@ def rows_match(
     return ok
 
 
-@njit
+@njit_nogil
 def gather_f8(
     buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int, offs: NDArray[np.int64]
 ) -> NDArray[np.uint64]:
@@ -127,7 +127,7 @@ def gather_f8(
     return out
 
 
-@njit
+@njit_nogil
 def gather_int32(
     buf: NDArray[np.uint8],
     starts: NDArray[np.int64],
@@ -156,7 +156,7 @@ def gather_int32(
     return out
 
 
-@njit
+@njit_nogil
 def digits_value(
     buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int, off: int, width: int
 ) -> NDArray[np.int64]:
