@@ -297,9 +297,7 @@ def test_parallel_is_automatic_only_on_large_bags(many_chunks, monkeypatch) -> N
         assert columns_mod._worker_count(None, job) == 0  # refused by the environment
         monkeypatch.delenv("TVSMC_BAG_WORKERS")
         monkeypatch.setattr(columns_mod.os, "sched_getaffinity", lambda _pid: {0, 1}, raising=False)
-        assert columns_mod._worker_count(None, job) == 0  # 2 CPUs: the threads of the serial path
-        monkeypatch.setattr(columns_mod.os, "sched_getaffinity", lambda _pid: set(range(4)))
-        assert columns_mod._worker_count(None, job) == 4
+        assert columns_mod._worker_count(None, job) == 2
 
 
 def test_no_process_pool_falls_back_to_serial(many_chunks, small_batches, monkeypatch) -> None:
@@ -405,34 +403,3 @@ def test_prefetch_keeps_bag_order_and_surfaces_errors_in_place(monkeypatch) -> N
     assert got == [f"u{i}c{k}" for i in range(5) for k in (0, 1)]
     ok = [(i, (0,), 0) for i in range(4) if i != 5]
     assert list(columns._prefetched(None, ok, [])) == [f"u{i}c0" for i in range(4)]  # type: ignore[arg-type]
-
-
-def test_read_ahead_decoding_equals_the_callers_own(
-    many_chunks, small_batches, monkeypatch
-) -> None:
-    """Helper threads decode batches ahead; a batch they give up on (a BagError, a walked
-    chunk) is decoded by the caller itself: the columns are bit-identical either way."""
-    import threading
-
-    from tvsmc_ros.bag import columns
-
-    path = many_chunks["mcap_ros2"]
-    ahead = _read(path, workers=0)
-    with monkeypatch.context() as m:
-        m.setattr(columns, "_decoder", lambda job: (lambda chunk: None))
-        own = _read(path, workers=0)
-    _assert_identical(ahead, own)
-    real = columns.decode_spans
-    calls = {"thread": 0, "refused": 0}
-
-    def flaky(*args, **kwargs):
-        if threading.current_thread() is not threading.main_thread():
-            calls["thread"] += 1
-            if calls["thread"] % 3 == 0:
-                calls["refused"] += 1
-                raise BagError("refused in a helper thread")
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(columns, "decode_spans", flaky)
-    _assert_identical(ahead, _read(path, workers=0))
-    assert calls["refused"] > 3

@@ -18,16 +18,11 @@ Types: sensor_msgs/msg/JointState, std_msgs/msg/Float64MultiArray (layout dim la
 ``stamp=<sec>.<nanosec>`` label becomes the time stamp, its digits decoded column-wise),
 trajectory_msgs/msg/JointTrajectory (preview windows) and rosgraph_msgs/msg/Clock.
 
-Checks and value reads of a layout run in compiled kernels when numba is available
-(:mod:`tvsmc_ros.bag.row_kernels`, GIL released), else as the numpy gathers above.
-
-Serially, two helper threads read, decompress and decode batches of chunks ahead (what a
-worker process does, below) while the calling thread hands their rows to the collectors in
-bag order. Large bags may instead be read by forked worker processes, their rows handed over
-in bag order by the calling process, so every path gives identical columns (see
-:func:`read_columns`). Memory: a few batches in flight (:data:`BATCH_BYTES` each, decompressed,
-with their decoded rows) plus the columns kept, which are preallocated from the topics'
-message counts.
+Large bags are read by forked worker processes (decompression and decoding of batches of
+chunks), their rows handed to the collectors in bag order by the calling process, so serial and
+parallel reading give identical columns (see :func:`read_columns`).
+Memory: per process one batch of decompressed chunks (a few in flight on the parallel path)
+plus the columns kept, which are preallocated from the topics' message counts.
 """
 
 from __future__ import annotations
@@ -46,7 +41,6 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.bag import row_kernels
 from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans, row_view
 
 __all__ = [
@@ -70,13 +64,10 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 NS = 1_000_000_000
 _STAMP_LABEL = re.compile(r"^stamp=(\d+)\.(\d{9})$")
 _TEMPLATE_ROUNDS = 8
-BATCH_BYTES = 8 << 20
-"""Decompressed chunks are merged into batches of about this many bytes (amortises the fixed
-cost per decoding pass, and the hand-over of each batch's rows from a helper thread to the
-collectors: 8 MB batches read the bench's 10-minute bag in 0.67-0.73 s against 0.86 s with
-1 MB ones, same run); a larger chunk is a batch of its own. With the row kernels messages are
-read where they lie; without them evenly spaced messages are zero-copy strided views and the
-others are copied out first."""
+BATCH_BYTES = 1 << 20
+"""Decompressed chunks smaller than this are merged into batches of about this many bytes
+(amortises the fixed cost per decoding pass); larger chunks are decoded on their own, where
+evenly spaced messages are read through zero-copy strided views."""
 
 Meta = tuple[object, ...]
 Item = tuple[object, ...]
@@ -400,40 +391,28 @@ def _fits(plan: _Plan, row: NDArray[np.uint8]) -> bool:
 
 
 class _Rows2D:
-    """N messages of one length L in a byte buffer.
+    """N messages of one length L in a byte buffer: row i is ``buf[offset + i*step :][:L]``.
 
-    With the compiled kernels (:mod:`tvsmc_ros.bag.row_kernels`) the messages stay where they
-    are, at ``starts``, whatever their spacing. Else row i is ``buf[offset + i*step :][:L]``:
-    evenly spaced messages (a regular recording) are a zero-copy strided view of the chunk,
+    Evenly spaced messages (a regular recording) are a zero-copy strided view of the chunk;
     others are first gathered into a contiguous copy (``step = L``). Bounds are the caller's
-    check (the spans lie inside the buffer); the kernels and the ``np.ndarray`` constructor
-    re-check them.
+    check (the spans lie inside the buffer); the ``np.ndarray`` constructor re-checks them.
     """
 
-    __slots__ = ("buf", "offset", "step", "n", "length", "starts")
+    __slots__ = ("buf", "offset", "step", "n", "length")
 
     def __init__(
-        self,
-        buf: NDArray[np.uint8],
-        offset: int,
-        step: int,
-        n: int,
-        length: int,
-        starts: NDArray[np.int64] | None = None,
+        self, buf: NDArray[np.uint8], offset: int, step: int, n: int, length: int
     ) -> None:
         self.buf = buf
         self.offset = offset
         self.step = step
         self.n = n
         self.length = length
-        self.starts = starts
 
     @classmethod
     def of(cls, buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int) -> _Rows2D:
         """The messages of ``length`` bytes at ``starts`` of ``buf``."""
         n = starts.size
-        if row_kernels.ENABLED:
-            return cls(buf, 0, 0, n, length, np.ascontiguousarray(starts, dtype=np.int64))
         if n == 0:
             return cls(np.zeros(length, np.uint8), 0, length, 0, length)
         step = int(starts[1] - starts[0]) if n > 1 else length
@@ -444,14 +423,11 @@ class _Rows2D:
 
     def row(self, i: int) -> NDArray[np.uint8]:
         """Bytes of message ``i``."""
-        a = int(self.starts[i]) if self.starts is not None else self.offset + i * self.step
+        a = self.offset + i * self.step
         return self.buf[a : a + self.length]
 
     def take(self, keep: NDArray[np.bool_]) -> _Rows2D:
-        """The rows where ``keep`` is True (a contiguous copy on the numpy path)."""
-        if self.starts is not None:
-            chosen = self.starts[keep]
-            return _Rows2D(self.buf, 0, 0, chosen.size, self.length, chosen)
+        """The rows where ``keep`` is True (a contiguous copy)."""
         rows = self.at("u1", np.arange(self.length, dtype=np.int64))[keep]
         return _Rows2D(rows.reshape(-1), 0, self.length, rows.shape[0], self.length)
 
@@ -464,13 +440,6 @@ class _Rows2D:
         size = np.dtype(code).itemsize
         if self.n == 0 or offsets.size == 0:
             return np.empty((self.n, offsets.size), dtype=code)
-        if self.starts is not None:
-            if code == "<f8":
-                return _kernel(
-                    row_kernels.gather_f8, self.buf, self.starts, self.length, offsets
-                ).view("<f8")
-            rows = np.ascontiguousarray(row_view(self.buf, self.starts, self.length))
-            return _Rows2D(rows.reshape(-1), 0, self.length, self.n, self.length).at(code, offsets)
         every = np.ndarray(
             (self.n, self.length - size + 1),
             dtype=code,
@@ -481,27 +450,8 @@ class _Rows2D:
         return every[:, offsets]
 
 
-def _kernel(fn: Callable[..., NDArray], *args: object) -> NDArray:
-    """A row kernel's result; its bounds check (IndexError) becomes a BagError."""
-    try:
-        return fn(*args)
-    except IndexError as exc:
-        raise BagError(f"corrupt message layout: {exc}") from None
-
-
 def _matching(plan: _Plan, rows: _Rows2D) -> NDArray[np.bool_]:
     """Rows whose structure bytes equal the plan's and whose stamp digits are decimal digits."""
-    if rows.starts is not None and plan.word_code == "<u8":
-        return _kernel(
-            row_kernels.rows_match,
-            rows.buf,
-            rows.starts,
-            rows.length,
-            plan.word_offs,
-            plan.word_mask,
-            plan.word_ref,
-            plan.digit_offs,
-        )
     words = rows.at(plan.word_code, plan.word_offs)
     np.bitwise_and(words, plan.word_mask, out=words)
     ok = (words == plan.word_ref).all(axis=1)
@@ -515,43 +465,19 @@ def _extract(plan: _Plan, rows: _Rows2D) -> Arrays:
     t = plan.t
     e = "<" if t.little else ">"
     out: Arrays = {}
-    fast = rows.starts is not None and t.little
     for code, (names, offs) in plan.int_cols.items():
-        if fast:
-            block = _kernel(
-                row_kernels.gather_int32, rows.buf, rows.starts, rows.length, offs, code[1] == "i"
-            )
-        else:
-            block = rows.at(code, offs).astype(np.int64)
+        block = rows.at(code, offs).astype(np.int64)
         for i, name in enumerate(names):
             out[name] = block[:, i]
     floats = rows.at(e + "f8", plan.float_offs)
     for name, a, b in plan.float_split:
         out[name] = floats[:, a:b] if t.little else floats[:, a:b].astype(np.float64)
-    if t.little:
-        out[FLOAT_BLOCK] = floats  # every float kept, in the template's order
-    if plan.digit_split and fast:
-        for name, a, b in plan.digit_split:
-            out[name] = _kernel(
-                row_kernels.digits_value,
-                rows.buf,
-                rows.starts,
-                rows.length,
-                int(plan.digit_offs[a]),
-                b - a,
-            )
-    elif plan.digit_split:
+    if plan.digit_split:
         digits = rows.at("u1", plan.digit_offs).astype(np.int64) - 48
         for name, a, b in plan.digit_split:
             width = b - a
             out[name] = digits[:, a:b] @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
     return out
-
-
-FLOAT_BLOCK = "@floats"
-"""Key of the whole (N, K) block of kept floats in the arrays :func:`_extract` returns
-(little-endian layouts), beside its per-field views: a sink may reshape it instead of
-stacking the fields."""
 
 
 class Sink(Protocol):
@@ -901,19 +827,7 @@ class _TrajectorySink:
         n, rows, m = len(names), log_time.size, len(shape)
         head = _stamp_ns(arrays)
         fields = []
-        block_all = arrays.get(FLOAT_BLOCK)
-        if (
-            block_all is not None
-            and m
-            and n
-            and all(c[:3] == (n, n, n) and c[3] == 0 for c in shape)
-            and block_all.shape == (rows, 3 * m * n)
-        ):  # every point filled, no effort: the block is [point][field][joint]
-            per_point = block_all.reshape(rows, m, 3, n)
-            fields = [per_point[:, :, k, :] for k in range(3)]
         for k, f in enumerate(("positions", "velocities", "accelerations")):
-            if len(fields) == 3:
-                break
             if m and n and all(counts[k] == n for counts in shape):  # every point filled
                 fields.append(np.stack([arrays[f"{i}.{f}"] for i in range(m)], axis=1))
                 continue
@@ -1101,13 +1015,12 @@ def read_columns(
 ) -> dict[str, Columns]:
     """Decode the given topics of a bag column-wise, in one pass over its chunks.
 
-    Chunks are decompressed and decoded in batches (:data:`BATCH_BYTES`). Serially, two
-    helper threads decompress and decode batches ahead while this thread hands their rows,
-    in bag order, to the collectors. On a large bag (at least :data:`PARALLEL_MIN_BYTES` of
-    wanted chunks) and a machine with at least :data:`PARALLEL_MIN_CPUS` CPUs, or when asked,
-    worker processes (``fork``) do the decoding instead: the result is identical either way.
-    Without ``fork`` or when a pool cannot be started (or breaks), the remaining batches are
-    read serially.
+    Chunks are decompressed and decoded in batches (:data:`BATCH_BYTES`). On a large bag
+    (at least :data:`PARALLEL_MIN_BYTES` of wanted chunks) and a machine with several CPUs,
+    worker processes (``fork``) decompress and decode the batches while this process hands
+    their rows, in bag order, to the same collectors as the serial path: the result is
+    identical either way. Without ``fork`` or when a pool cannot be started (or breaks), the
+    remaining batches are read serially.
 
     Parameters
     ----------
@@ -1121,8 +1034,7 @@ def read_columns(
         ``data`` to keep (None keeps all), to bound memory on long recordings.
     workers : int, optional
         Worker processes; None takes ``$TVSMC_BAG_WORKERS`` when set, else the CPUs available
-        to this process on a large bag if there are :data:`PARALLEL_MIN_CPUS` or more (else
-        serial); 0 or 1 reads serially.
+        to this process on a large bag (else serial); 0 or 1 reads serially.
 
     Returns
     -------
@@ -1156,9 +1068,7 @@ def read_columns(
     caches: dict[str, dict[int, object]] = {topic: {} for topic in sinks}
     n_workers = _worker_count(workers, job)
     done = _run_parallel(job, n_workers) if n_workers > 1 else 0
-    for chunk, calls in _read_ahead(bag, job.units[done:], list(sinks), _decoder(job)):
-        if calls is not None and _replay(job, calls):
-            continue  # decoded ahead by a helper thread
+    for chunk in _prefetched(bag, job.units[done:], list(sinks)):
         for topic, spans in chunk.spans.items():
             sink = sinks[topic]
             where = f"{chunk.where} {topic}"
@@ -1175,11 +1085,6 @@ def read_columns(
 _AnySink = _JointStateSink | _MultiArraySink | _TrajectorySink | _ClockSink
 PARALLEL_MIN_BYTES = 48 << 20
 """Bags with fewer decompressed bytes of wanted chunks are read serially [bytes]."""
-PARALLEL_MIN_CPUS = 4
-"""Fewer CPUs: worker processes only when asked for. On 2 CPUs the serial path (its two
-helper threads decode while the caller collects; nothing is pickled) read the bench's
-10-minute bag in 0.68-0.81 s against 0.75-0.88 s with 2 worker processes, same runs. With
-more CPUs the processes can use them all (the threads share one GIL): not measured here."""
 _AHEAD = 3
 """Batches in flight per worker (bounds the memory of the parallel path)."""
 
@@ -1229,52 +1134,24 @@ def _load(bag: Bag, unit: Unit, wanted: list[str]) -> Iterator[ChunkData]:
 
 
 PREFETCH = 2
-"""Batches read and decompressed ahead of the decoding on the serial path, per thread."""
-
-
-def _prefetch_threads() -> int:
-    """Threads that read and decompress ahead: the CPUs of this process, at most 2 (zstd and
-    CRC release the GIL; with the compiled row kernels decoding keeps up with two)."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        n = os.cpu_count() or 1
-    return max(1, min(n, 2))
+"""Batches read and decompressed ahead of the decoding on the serial path (a thread)."""
 
 
 def _prefetched(bag: Bag, units: Sequence[Unit], wanted: list[str]) -> Iterator[ChunkData]:
-    """The chunks of ``units`` in order, read ahead by helper threads (:func:`_read_ahead`)."""
-    for chunk, _calls in _read_ahead(bag, units, wanted, None):
-        yield chunk
-
-
-def _read_ahead(
-    bag: Bag,
-    units: Sequence[Unit],
-    wanted: list[str],
-    decode: Callable[[ChunkData], Calls | None] | None,
-) -> Iterator[tuple[ChunkData, Calls | None]]:
-    """The chunks of ``units`` in order, each with ``decode(chunk)`` (None without ``decode``).
-
-    Helper threads read (positional reads), decompress and, with ``decode``, decode up to
-    :data:`PREFETCH` batches each ahead while the caller hands the rows on (zstd, the CRC and
-    the compiled row kernels release the GIL). An error surfaces here, in bag order."""
-
-    def load(unit: Unit) -> list[tuple[ChunkData, Calls | None]]:
-        return [(c, decode(c) if decode else None) for c in _load(bag, unit, wanted)]
-
+    """The chunks of ``units`` in order; a helper thread reads and decompresses up to
+    :data:`PREFETCH` batches ahead while the caller decodes (zstd and the large numpy
+    gathers release the GIL, so both run at once on two CPUs). The thread is the only reader
+    of the file while this runs; an error surfaces here, in bag order."""
     if len(units) < 2:
         for unit in units:
-            yield from load(unit)
+            yield from _load(bag, unit, wanted)
         return
-    threads = _prefetch_threads()
-    ahead = PREFETCH * threads
-    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="bag_prefetch") as pool:
-        pending: deque[Future[list[tuple[ChunkData, Calls | None]]]] = deque()
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bag_prefetch") as pool:
+        pending: deque[Future[list[ChunkData]]] = deque()
         try:
             for unit in units:
-                pending.append(pool.submit(load, unit))
-                if len(pending) > ahead:
+                pending.append(pool.submit(lambda u: list(_load(bag, u, wanted)), unit))
+                if len(pending) > PREFETCH:
                     yield from pending.popleft().result()
             while pending:
                 yield from pending.popleft().result()
@@ -1283,41 +1160,10 @@ def _read_ahead(
                 f.cancel()
 
 
-def _decoder(job: _Job) -> Callable[[ChunkData], Calls | None]:
-    """``decode(chunk)`` for :func:`_read_ahead`: the chunk's prepared rows per topic (as a
-    worker process makes them, :func:`_work`), or None when the caller must decode it itself
-    (a walked chunk, which may declare channels, or a BagError, which the caller's own pass
-    raises in bag order). Stateless towards the sinks; one layout cache per thread."""
-    local = threading.local()
-
-    def decode(chunk: ChunkData) -> Calls | None:
-        if chunk.walked:
-            return None
-        caches = getattr(local, "caches", None)
-        if caches is None:
-            caches = local.caches = {topic: {} for topic in job.sinks}
-        per: list[tuple[str, str, list[Item] | Item]] = []
-        try:
-            for topic, spans in chunk.spans.items():
-                rec = _Recorder(job.sinks[topic])
-                per.append((topic, "items", rec.items))
-                where = f"{chunk.where} {topic}"
-                decode_spans(job.topics[topic], chunk.buf, spans, where, rec, caches[topic])
-                if isinstance(job.sinks[topic], _TrajectorySink):
-                    trimmed = _TrajectorySink.pretrim(rec.items)
-                    if trimmed is not None:
-                        per[-1] = (topic, "trimmed", trimmed)
-        except BagError:
-            return None
-        return [per]
-
-    return decode
-
-
 def _worker_count(workers: int | None, job: _Job) -> int:
     """Worker processes for the job: ``workers``, else ``$TVSMC_BAG_WORKERS``, else the CPUs
-    available on a large bag when there are at least :data:`PARALLEL_MIN_CPUS`; 0 (serial)
-    when below 2, without ``fork``, or in a daemonic process (which may not have children)."""
+    available on a large bag; 0 (serial) when below 2, without ``fork``, or in a daemonic
+    process (which may not have children)."""
     env = os.environ.get("TVSMC_BAG_WORKERS", "").strip()
     if workers is not None:
         n = workers
@@ -1330,8 +1176,6 @@ def _worker_count(workers: int | None, job: _Job) -> int:
             n = len(os.sched_getaffinity(0))
         except (AttributeError, OSError):
             n = os.cpu_count() or 1
-        if n < PARALLEL_MIN_CPUS:
-            return 0
     if n < 2 or "fork" not in multiprocessing.get_all_start_methods():
         return 0
     if multiprocessing.current_process().daemon:

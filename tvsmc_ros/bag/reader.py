@@ -15,10 +15,8 @@ bounded by the largest chunk plus what the caller keeps.
 from __future__ import annotations
 
 import heapq
-import os
 import re
 import struct
-import threading
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -210,7 +208,7 @@ class _McapFile:
         self.chunks: list[_ChunkRef] = []
         self.unchunked: list[_Unchunked] = []
         self.counts: dict[int, int] | None = None
-        self._local = threading.local()  # one zstd context per thread (not thread-safe)
+        self._zstd: zstandard.ZstdDecompressor | None = None
         self._check_envelope()
         self._scan()
         self._read_summary()
@@ -221,13 +219,8 @@ class _McapFile:
     def read_at(self, offset: int, n: int) -> bytes:
         if offset < 0 or n < 0 or offset + n > self.size:
             raise BagError(f"{self.name}: record at byte {offset} runs past the end of the file")
-        # positional reads: several threads may read chunks of one file at once
-        out = os.pread(self.fh.fileno(), n, offset)
-        while 0 < len(out) < n:
-            more = os.pread(self.fh.fileno(), n - len(out), offset + len(out))
-            if not more:
-                break
-            out += more
+        self.fh.seek(offset)
+        out = self.fh.read(n)
         if len(out) != n:
             raise BagError(f"{self.name}: short read at byte {offset} (file changed?)")
         return out
@@ -356,10 +349,9 @@ class _McapFile:
             if ref.compression == "":
                 out = raw
             elif ref.compression == "zstd":
-                dctx = getattr(self._local, "zstd", None)
-                if dctx is None:  # one context per file and thread, reused for every chunk
-                    dctx = self._local.zstd = zstandard.ZstdDecompressor()
-                out = dctx.decompress(raw, max_output_size=max(ref.uncompressed_size, 1))
+                if self._zstd is None:  # one context per file, reused for every chunk
+                    self._zstd = zstandard.ZstdDecompressor()
+                out = self._zstd.decompress(raw, max_output_size=max(ref.uncompressed_size, 1))
             elif ref.compression == "lz4":
                 import lz4.frame  # a dependency of mcap; only needed for lz4 bags
 

@@ -36,11 +36,3 @@ def njit(fn: F) -> F:
     if _NUMBA is None:
         return fn
     return _NUMBA.njit(cache=True, fastmath=False, error_model="numpy")(fn)  # type: ignore[no-any-return]
-
-
-def njit_nogil(fn: F) -> F:
-    """As :func:`njit`, releasing the GIL while the compiled code runs (kernels called from
-    several threads at once: they touch no Python object)."""
-    if _NUMBA is None:
-        return fn
-    return _NUMBA.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(fn)  # type: ignore[no-any-return]
