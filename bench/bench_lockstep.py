@@ -33,7 +33,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -79,6 +81,28 @@ def pong() -> int:
     return spin_bare(node)
 
 
+def _lockstep(
+    executor: Any, send: Callable[[int], None], got: list[int], matched: Callable[[], bool], n: int
+) -> float:
+    """Once ``matched()`` and one answer came back, ``n`` lockstep round trips (``send(k)``,
+    then spin until ``got[0]`` counts answer k); their rate [1/s]."""
+    deadline = time.monotonic() + 30.0
+    while not matched() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    while got[0] == 0 and time.monotonic() < deadline:  # the answer path is matched too
+        send(0)
+        end = time.monotonic() + 0.2
+        while got[0] == 0 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+    got[0] = 0
+    t0 = time.monotonic()
+    for k in range(n):
+        send(k)
+        while got[0] <= k:
+            executor.spin_once(timeout_sec=0.5)
+    return n / (time.monotonic() - t0)
+
+
 def ping_pong(round_trips: int) -> float:
     """Round trips/s of the raw ping-pong (child process answers)."""
     import rclpy
@@ -108,21 +132,7 @@ def ping_pong(round_trips: int) -> float:
         msg.header.stamp.nanosec = k
         pub.publish(msg)
 
-    deadline = time.monotonic() + 30.0
-    while (pub.get_subscription_count() < 1) and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    while got[0] == 0 and time.monotonic() < deadline:  # the answer path is matched too
-        send(0)
-        end = time.monotonic() + 0.2
-        while got[0] == 0 and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-    got[0] = 0
-    t0 = time.monotonic()
-    for k in range(round_trips):
-        send(k)
-        while got[0] <= k:
-            executor.spin_once(timeout_sec=0.5)
-    rate = round_trips / (time.monotonic() - t0)
+    rate = _lockstep(executor, send, got, lambda: pub.get_subscription_count() >= 1, round_trips)
     end = time.monotonic() + 0.3  # let the last answer settle before stopping the child
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)
@@ -230,25 +240,11 @@ def floor_rate(steps: int) -> float:
     executor = make_executor()
     executor.add_node(node)
 
-    def send() -> None:
+    def send(_k: int) -> None:
         state.publish(raw["state"])  # the state first, as the plant does
         clock.publish(raw["clock"])
 
-    deadline = time.monotonic() + 30.0
-    while clock.get_subscription_count() < 2 and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    while got[0] == 0 and time.monotonic() < deadline:
-        send()
-        end = time.monotonic() + 0.2
-        while got[0] == 0 and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-    got[0] = 0
-    t0 = time.monotonic()
-    for k in range(steps):
-        send()
-        while got[0] <= k:
-            executor.spin_once(timeout_sec=0.5)
-    rate = steps / (time.monotonic() - t0)
+    rate = _lockstep(executor, send, got, lambda: clock.get_subscription_count() >= 2, steps)
     for child in children:
         child.send_signal(2)
     for child in children:
