@@ -89,8 +89,9 @@ class PlantNode(Node):
             # The plant is the time source: with use_sim_time its node clock is set from the
             # time it publishes, when it publishes it, instead of from its own /clock through
             # DDS (rclpy's TimeSource subscription). That loopback reader cost every /clock
-            # publish a delivery and the plant a callback per step: -25 % steps/s on the bare
-            # message pattern (bench/bench_lockstep.py, ARCHITECTURE.md "Time modes").
+            # publish a delivery and the plant a callback per step: a median -11 % steps/s on
+            # the bare message pattern (bench/bench_lockstep.py floor, 6 interleaved rounds;
+            # ARCHITECTURE.md "Time modes").
             self._time_source.detach_node()  # drops the /clock subscription, keeps ROS time on
             self._set_node_time(0)
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_PUB_QOS)

@@ -105,8 +105,8 @@ class TrajectoryNode(Node):
             if self.get_parameter("use_sim_time").value:
                 # The node clock already follows /clock (rclpy's TimeSource): act on its
                 # updates instead of a second /clock subscription. Every reader of /clock
-                # costs the plant's publish and this process a delivery per step (measured:
-                # 62 vs 23 us CPU per /clock sample here; ARCHITECTURE.md "Time modes").
+                # costs the plant's publish and this process a delivery per step (one run
+                # here: 62 vs 23 us CPU per /clock sample; ARCHITECTURE.md "Time modes").
                 self._jump = self.get_clock().create_jump_callback(
                     JumpThreshold(
                         min_forward=Duration(nanoseconds=1),
