@@ -7,11 +7,11 @@ trajectory, controller) runs the paper scenario in lockstep; its rate comes from
 at the 1 kHz control rate (targets: >= 70 % of the ping-pong, >= 2x real time).
 
 Floor (measured in every round; ``--no-floor`` skips it): the graph's message pattern with
-nothing else, in bare rclpy (no tvsmc_ros node code, no computation): a parent publishes a
+nothing else, in bare rclpy (no node code in the loop, no computation): a parent publishes a
 JointState and a /clock per step and waits for the answer; a child with ``use_sim_time`` (so
 its clock subscribes /clock, as the controller's does) answers each state with a command and a
-diagnostics Float64MultiArray of the controller's size; a third process with ``use_sim_time``
-does nothing but take /clock (the trajectory node's share). Messages are serialized once and
+diagnostics Float64MultiArray; a third process with ``use_sim_time`` does nothing but take
+/clock (the trajectory node's share). The messages are made once by the nodes' own encoders and
 published as bytes, with the nodes' QoS profiles. The graph cannot beat this figure; the ratio
 floor / ping-pong is the best that any node code could reach on this machine with the topics
 the issue asks for.
@@ -147,38 +147,23 @@ FLOOR_STATE, FLOOR_CMD, FLOOR_DIAG = "/bench/state", "/bench/cmd", "/bench/diag"
 
 
 def _floor_bytes() -> dict[str, bytes]:
-    """The floor's messages, serialized once, of the graph's sizes (2 joints; 16 diagnostics
-    rows; the commands' and diagnostics' layout labels)."""
-    from rclpy.serialization import serialize_message
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+    """The floor's messages, made once by the nodes' own encoders, so that they are the bytes
+    the graph sends (2 joints; the controller's 16 diagnostics rows and layout labels)."""
+    import numpy as np
 
-    def multi(dims: list[str], n: int) -> Float64MultiArray:
-        layout = MultiArrayLayout(
-            dim=[MultiArrayDimension(label=d, size=1, stride=1) for d in dims]
-        )
-        return Float64MultiArray(layout=layout, data=[0.5] * n)
+    from tvsmc_ros.nodes.messages import CommandCodec, StateCodec, clock_bytes, diagnostics_bytes
 
-    state = JointState(
-        name=["joint1", "joint2"], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.5, 0.6]
-    )
-    state.header.stamp.sec, state.header.stamp.nanosec = 12, 345_000_000
-    clock = Clock()
-    clock.clock.sec, clock.clock.nanosec = 12, 345_000_000
-    stamp = "stamp=12.345000000"
+    t_ns, joints, two = 12_345_000_000, ["joint1", "joint2"], np.array([0.1, 0.2])
     fields = (
-        "fields=e1,e2,s,z,tau_unsat,tau_cmd,saturated,t_manoeuvre,tf,tau_max,delta,d0,d1,d2,"
-        "rejected_inputs,safe_hold"
-    )
+        "e1 e2 s z tau_unsat tau_cmd saturated t_manoeuvre tf tau_max delta d0 d1 d2 "
+        "rejected_inputs safe_hold"
+    ).split()  # ARCHITECTURE.md "Diagnostics fields", RTVSMC
     return {
-        "state": serialize_message(state),
-        "clock": serialize_message(clock),
-        "cmd": serialize_message(multi(["joint", stamp], 2)),
-        "diag": serialize_message(
-            multi(
-                [fields, "joints=joint1,joint2", stamp, "controller=rtvsmc", "gravity=printed"], 32
-            )
+        "state": StateCodec(joints).encode(t_ns, two, two, two),
+        "clock": clock_bytes(t_ns),
+        "cmd": CommandCodec(len(joints)).encode(t_ns, two),
+        "diag": diagnostics_bytes(
+            t_ns, "rtvsmc", joints, dict.fromkeys(fields, two), ["gravity=printed"]
         ),
     }
 
