@@ -33,7 +33,6 @@ import struct
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import BinaryIO
@@ -475,36 +474,28 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
 
 
 def measure_ceiling(path: Path) -> dict[str, float]:
-    """Decompression + CRC check of every chunk, no decoding, on all CPUs (one thread each:
-    zstd and zlib.crc32 release the GIL): what the reader must do before it decodes anything,
-    so the most any decoder of these chunks can reach on this machine [messages/s]."""
-    import zlib
+    """Decompression + CRC check of every chunk, no decoding, on all CPUs: what the reader must
+    do before it decodes anything, so the most any decoder of these chunks can reach on this
+    machine [messages/s]. Each thread opens the bag itself (a file handle and a zstd context are
+    not shared across threads) and runs the reader's own chunk decompression (size and CRC
+    checks) on its share of the chunks; zstd and zlib.crc32 release the GIL."""
     from concurrent.futures import ThreadPoolExecutor
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tvsmc_ros.bag.reader import _ChunkRef, open_bag
+    from tvsmc_ros.bag.reader import open_bag
+
+    threads = os.cpu_count() or 1
+
+    def share(i: int) -> int:
+        with open_bag(path) as bag:
+            (mf,) = bag._files  # the bench bag is one file; its chunk index (summary)
+            return sum(len(mf.decompress(ref)) for ref in mf.chunks[i::threads])
 
     t0, c0 = time.perf_counter(), time.process_time()
     with open_bag(path) as bag:
         total = sum(t.count for t in bag.topics().values())
-        (mf,) = bag._files  # the bench bag is one file; its chunk index (summary)
-        local = threading.local()
-
-        def one(ref: _ChunkRef) -> int:
-            if not hasattr(local, "d"):
-                local.d = zstandard.ZstdDecompressor()
-            raw = mf.read_at(ref.data_offset, ref.data_len)
-            out = (
-                raw
-                if ref.compression == ""
-                else local.d.decompress(raw, max_output_size=ref.uncompressed_size)
-            )
-            if ref.crc and zlib.crc32(out) != ref.crc:
-                raise SystemExit("CRC mismatch")
-            return len(out)
-
-        with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-            nbytes = sum(pool.map(one, mf.chunks))
+    with ThreadPoolExecutor(threads) as pool:
+        nbytes = sum(pool.map(share, range(threads)))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "messages": float(total),
