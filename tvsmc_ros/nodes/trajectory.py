@@ -107,6 +107,7 @@ class TrajectoryNode(Node):
                 # updates instead of a second /clock subscription. Every reader of /clock
                 # costs the plant's publish and this process a delivery per step (one run
                 # here: 62 vs 23 us CPU per /clock sample; ARCHITECTURE.md "Time modes").
+                # (the handle is kept: the callback lives only as long as it)
                 self._jump = self.get_clock().create_jump_callback(
                     JumpThreshold(
                         min_forward=Duration(nanoseconds=1),
