@@ -198,7 +198,12 @@ def test_refuses_existing_output_and_bad_parameters(ros_env, tmp_path: Path) -> 
     bag = tmp_path / "exists"
     bag.mkdir()
     (bag / "keep").write_text("x")
-    for params in ([f"output:={bag}"], [f"output:={tmp_path / 'n'}", "flush_period:=0.0"]):
+    bad = (
+        [f"output:={bag}"],
+        [f"output:={tmp_path / 'n'}", "flush_period:=0.0"],
+        [f"output:={tmp_path / 'n'}", "drain_timeout:=-1.0"],
+    )
+    for params in bad:
         rec = start_recorder(ros_env, *params)
         out, err = rec.communicate(timeout=30)
         assert rec.returncode == 2  # cannot start (tvsmc_ros.nodes.process)
@@ -244,8 +249,12 @@ def test_a_late_recorder_gets_what_the_stream_publishers_sent_before_it_matched(
     ros_env, tmp_path: Path
 ) -> None:
     """D17: the nodes' stream publishers are transient local and the recorder asks for it when
-    every publisher offers it, so samples published before the match are in the bag."""
-    n = 300
+    every publisher offers it, so samples published before the match are in the bag.
+
+    D18: n fills the history (1000) so that the recorder is still taking the burst when the
+    publisher's writer reports every sample acknowledged and the test stops it at once; without
+    the drain after the stop signal the tail was lost in 5 of 6 runs (59-88 samples)."""
+    n = 999
     pub = subprocess.Popen(
         [sys.executable, "-c", EARLY_PUBLISHER, str(n)],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

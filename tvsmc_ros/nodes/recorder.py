@@ -23,6 +23,11 @@ chunk_size : int
     Uncompressed chunk size [bytes].
 overwrite : bool
     Replace an existing bag directory at close.
+drain_timeout : float
+    After a stop signal, at most this long [s] is spent taking the messages the subscriptions
+    already hold (received and acknowledged by DDS, not yet taken) before the bag is closed;
+    the drain ends as soon as nothing new arrived for ``DRAIN_IDLE_S``. With publishers that keep
+    publishing, the bag holds up to this long past the signal. 0 disables the drain.
 executor : str
     ``events`` (default: EventsExecutor, about 5x less CPU per message; its callbacks get no
     MessageInfo, so publish_time = log_time) or ``single`` (SingleThreadedExecutor; publish_time
@@ -34,6 +39,7 @@ use_sim_time : bool
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +47,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -64,6 +71,11 @@ from tvsmc_ros.nodes.process import run_node, spin_loop
 EXECUTORS = ("events", "single")
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
+
+#: The drain after a stop signal ends once no message was written for this long [s]: 50 control
+#: periods at 1 kHz, far above the recorder's per-message time (tens of µs) so a backlog that is
+#: still being taken never looks idle.
+DRAIN_IDLE_S = 0.05
 
 
 def offered_qos(profile: QoSProfile) -> OfferedQos:
@@ -125,10 +137,15 @@ class Recorder(Node):
         self._depth = int(self.declare_parameter("depth", 1000).value)
         chunk_size = int(self.declare_parameter("chunk_size", 1024 * 1024).value)
         overwrite = bool(self.declare_parameter("overwrite", False).value)
+        self.drain_timeout = float(self.declare_parameter("drain_timeout", 1.0).value)
         self.executor_kind = str(self.declare_parameter("executor", "events").value)
         for name, value in (("discovery_period", discovery), ("flush_period", flush)):
             if not value > 0.0:
                 raise ConfigError(name, value, "must be > 0")
+        if not 0.0 <= self.drain_timeout <= 10.0:  # math.nan fails both comparisons
+            raise ConfigError(
+                "drain_timeout", self.drain_timeout, "must be in [0, 10] s (stop deadline: 8 s)"
+            )
         if self._depth < 1:
             raise ConfigError("depth", self._depth, "must be >= 1")
         if self.executor_kind not in EXECUTORS:
@@ -146,7 +163,7 @@ class Recorder(Node):
         # Wall-clock (steady) timers: with use_sim_time the node clock stands still until the
         # first /clock, and discovery must run before the plant publishes anything.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(discovery, self._discover, clock=steady)
+        self._discovery_timer = self.create_timer(discovery, self._discover, clock=steady)
         self.create_timer(flush, self._writer.flush, clock=steady)
         which = ", ".join(self._include) if self._include else "all topics"
         print(
@@ -235,6 +252,48 @@ class Recorder(Node):
 
         return on_raw_info
 
+    def written(self) -> int:
+        """Messages written so far, all topics."""
+        return sum(self._writer.counts().values())
+
+    def drain(self, executor: Executor) -> int:
+        """Take what the subscriptions already hold, after a stop signal; returns the count.
+
+        A stop signal ends the spin loop at once, but DDS may already have received (and
+        acknowledged to the publisher) messages the executor has not yet taken: closing then
+        would lose them (D18). This spins until nothing new was written for
+        :data:`DRAIN_IDLE_S` or ``drain_timeout`` [s] have passed; no new topic is subscribed.
+        A further SIGINT/SIGTERM ends the drain.
+        """
+        if self.drain_timeout <= 0.0 or not self._subs or not rclpy.ok():
+            return 0
+        self._discovery_timer.cancel()
+        stop: list[int] = []
+        old = {
+            sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+            for sig in (signal.SIGINT, signal.SIGTERM)
+        }
+        start = last = self.written()
+        t0 = idle_since = time.monotonic()
+        executor.add_node(self)
+        try:
+            while rclpy.ok() and not stop:
+                executor.spin_once(timeout_sec=DRAIN_IDLE_S / 5)
+                now, n = time.monotonic(), self.written()
+                if n != last:
+                    last, idle_since = n, now
+                elif now - idle_since >= DRAIN_IDLE_S:
+                    break
+                if now - t0 >= self.drain_timeout:
+                    break
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            executor.remove_node(self)
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+        return last - start
+
     @property
     def subscribed_topics(self) -> tuple[str, ...]:
         """Topics being recorded."""
@@ -262,6 +321,9 @@ def _spin(recorder: Recorder) -> None:
         else rclpy.executors.SingleThreadedExecutor()
     )
     spin_loop(recorder, executor, timeout=0.1)
+    drained = recorder.drain(executor)
+    if drained:
+        print(f"recorder: took {drained} messages already received after the stop", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:
