@@ -121,8 +121,12 @@ def test_play_same_bytes_in_order_with_timing_and_clock(ros_env, tmp_path: Path)
     out = tmp_path / "got.json"
     specs = ("/joint_states=" + JS, "/cmd=" + FA, "/clock=rosgraph_msgs/msg/Clock")
     sub = start_subscriber(ros_env, out, 2 * n + 2 * n, *specs)
+    # --wait-subscribers sees the player's writers match; the subscriber's readers may match them
+    # a little later, and what a reader gets before that comes late through a repair: --delay
+    # (what a user of ros2 bag play does too) lets both sides match before the first sample.
     res = play(
-        ros_env, str(tmp_path / "bag"), "--rate", str(rate), "--clock", "--wait-subscribers", "20"
+        ros_env, str(tmp_path / "bag"), "--rate", str(rate), "--clock", "--wait-subscribers", "20",
+        "--delay", "0.5",
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1] == f"played {2 * n} messages"
@@ -140,11 +144,16 @@ def test_play_same_bytes_in_order_with_timing_and_clock(ros_env, tmp_path: Path)
             [g for g in got if g[0] == topic], [m for m in sent if m[0] == topic], strict=True
         )
     ]
-    recv0 = next(ns for t, _, ns in got if t == sent[0][0])
-    errors = [abs((ns - recv0) / 1e9 - (lt - sent[0][2]) / 1e9 / rate) for ns, lt in pairs]
+    # Each message's receive time minus its log time / rate is the same constant for a player
+    # that follows the timing; the constant is their median, not the first message's value: a
+    # first sample may reach a freshly matched reader late (CI 2026-12-15: 144 ms, which put
+    # every other message 144 ms "off" when measured from it).
+    lag = [ns / 1e9 - lt / 1e9 / rate for ns, lt in pairs]
+    lag0 = float(np.median(lag))
+    errors = [abs(d - lag0) for d in lag]
     # Timing is followed: the median error is small and 90 % of the messages are within 50 ms
-    # (a player ignoring the timing is off by up to the whole 1/rate-scaled span). A single
-    # scheduling stall of the 2-core machine may delay a message or two by more.
+    # (a player ignoring the timing spreads them over the 0.4 s span: median error ~0.1 s). A
+    # single scheduling stall of the 2-core machine may delay a message or two by more.
     errors.sort()
     assert errors[len(errors) // 2] < 0.02, errors
     assert errors[int(0.9 * len(errors))] < 0.05, errors

@@ -66,7 +66,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop", action="store_true", help="start over at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=None, metavar="T", help="only these topics")
     p.add_argument("--clock", action="store_true", help="publish /clock from the log times")
-    p.add_argument("--delay", type=float, default=0.0, help="wait [s] before playing")
+    p.add_argument(
+        "--delay",
+        type=float,
+        default=0.0,
+        help="wait [s] before playing (after --wait-subscribers: lets the subscribers' side of "
+        "the match complete, else a first sample may arrive late)",
+    )
     p.add_argument(
         "--wait-subscribers",
         type=float,
