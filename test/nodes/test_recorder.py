@@ -202,6 +202,7 @@ def test_refuses_existing_output_and_bad_parameters(ros_env, tmp_path: Path) -> 
         [f"output:={bag}"],
         [f"output:={tmp_path / 'n'}", "flush_period:=0.0"],
         [f"output:={tmp_path / 'n'}", "drain_timeout:=-1.0"],
+        [f"output:={tmp_path / 'n'}", "drain_timeout:=5.0"],  # past half the stop deadline
     )
     for params in bad:
         rec = start_recorder(ros_env, *params)

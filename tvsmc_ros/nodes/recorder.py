@@ -27,7 +27,8 @@ drain_timeout : float
     After a stop signal, at most this long [s] is spent taking the messages the subscriptions
     already hold (received and acknowledged by DDS, not yet taken) before the bag is closed;
     the drain ends as soon as nothing new arrived for ``DRAIN_IDLE_S``. With publishers that keep
-    publishing, the bag holds up to this long past the signal. 0 disables the drain.
+    publishing, the bag holds up to this long past the signal. 0 disables the drain; at most
+    half of :data:`..process.STOP_DEADLINE_S`.
 executor : str
     ``events`` (default: EventsExecutor, about 5x less CPU per message; its callbacks get no
     MessageInfo, so publish_time = log_time) or ``single`` (SingleThreadedExecutor; publish_time
@@ -64,7 +65,7 @@ from tvsmc_ros.bag.schemas import SchemaError
 from tvsmc_ros.bag.writer import BagWriteError, BagWriter
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.nodes.common import make_executor
-from tvsmc_ros.nodes.process import run_node, spin_loop
+from tvsmc_ros.nodes.process import STOP_DEADLINE_S, run_node, spin_loop
 
 #: ``executor`` parameter: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor
 #: (which also hands the recorder each message's source timestamp and sequence number).
@@ -142,9 +143,13 @@ class Recorder(Node):
         for name, value in (("discovery_period", discovery), ("flush_period", flush)):
             if not value > 0.0:
                 raise ConfigError(name, value, "must be > 0")
-        if not 0.0 <= self.drain_timeout <= 10.0:  # math.nan fails both comparisons
+        # half the stop deadline at most: the other half is the close's (math.nan fails both)
+        if not 0.0 <= self.drain_timeout <= STOP_DEADLINE_S / 2:
             raise ConfigError(
-                "drain_timeout", self.drain_timeout, "must be in [0, 10] s (stop deadline: 8 s)"
+                "drain_timeout",
+                self.drain_timeout,
+                f"must be in [0, {STOP_DEADLINE_S / 2:g}] s (half the {STOP_DEADLINE_S:g} s stop "
+                "deadline)",
             )
         if self._depth < 1:
             raise ConfigError("depth", self._depth, "must be >= 1")
