@@ -353,6 +353,13 @@ class TestLockstep:
                 60.0,
             )
             assert ready, run.log(f"recorder{tag}")
+            # From here on the recorder takes the live stream. Before it, the bag holds what the
+            # transient-local writers still had (up to 1000 samples, 0.4-0.7 s of this graph),
+            # and that history may have a hole: the graph runs on while the writer repairs the
+            # late joiner and evicts its oldest samples (D19); "first message" is the history's
+            # first. Losses are judged from 1 s later, when that repair is long over.
+            run.inj.spin_for(1.0)
+            t_live = run.latest_state()
             n0 = len(run.inj.seen.states)
             assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
             t_sig = run.latest_state()
@@ -374,11 +381,13 @@ class TestLockstep:
             doc = yaml.safe_load((bag / "metadata.yaml").read_text())
             assert doc["rosbag2_bagfile_information"]["message_count"] == sum(counts.values())
             assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
-        unique = sorted(set(stamps))  # lockstep re-sends may repeat a stamp; gaps are losses
+        # lockstep re-sends may repeat a stamp; gaps are losses
+        unique = sorted({t for t in stamps if t >= t_live})
         assert len(unique) > 500
         assert unique == list(range(unique[0], unique[-1] + H_NS, H_NS)), "a gap in the states"
-        # every state recorded while both subscriptions were matched has its command
-        cmds = set(answered)
+        assert unique[0] <= t_live + 100 * H_NS, "live states missing after the match"
+        # every live state recorded while both subscriptions were matched has its command
+        cmds = {t for t in answered if t >= t_live}
         window = [t for t in unique if min(cmds) <= t <= max(cmds)]
         assert len(window) > 300 and all(t in cmds for t in window), "lost commands"
         assert counts["/reference"] >= 1
