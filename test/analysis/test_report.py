@@ -9,7 +9,7 @@ import pytest
 from bag_factory import experiment_messages, make_experiment, write_rosbags_bag
 from rich.console import Console
 
-from tvsmc_ros.analysis.report import analyze_bag, render_table, reports_to_json
+from tvsmc_ros.analysis.report import analyze_bag, missing_samples, render_table, reports_to_json
 from tvsmc_ros.core.metrics import MetricsError, compute_metrics
 
 
@@ -76,3 +76,37 @@ def test_window_outside_data_is_refused(bag) -> None:
     with pytest.raises(MetricsError, match="outside"):
         analyze_bag(bag, window=(0.0, 10.0))
     assert np.isfinite(analyze_bag(bag, window=(0.0, 0.399)).metrics.iae[0])
+
+
+def test_missing_samples_counts_holes_of_the_grid() -> None:
+    h = 1_000_000
+    t = np.arange(100, dtype=np.int64) * h
+    assert missing_samples(t) == (0, 1e-3)
+    holed = np.delete(t, [10, 11, 12, 50])  # a hole of 3 samples and one of 1
+    assert missing_samples(holed) == (4, 4e-3)
+    assert missing_samples(np.repeat(holed, 2)) == (4, 4e-3)  # re-sent stamps are not steps
+    assert missing_samples(t[:1]) == (0, 0.0)
+
+
+def test_a_gap_in_the_record_is_reported(exp, bag, tmp_path) -> None:
+    gap = set(exp.t_ns[100:110].tolist())
+    # log time = stamp + 1000 + a per-topic offset (bag_factory); every /reference window kept
+    offset = {"/joint_states": 1, "/effort_controller/commands": 2, "/tvsmc/diagnostics": 3}
+    msgs = [
+        m
+        for m in experiment_messages(exp)
+        if m[0] == "/reference" or m[2] - 1000 - offset[m[0]] not in gap
+    ]
+    r = analyze_bag(write_rosbags_bag(tmp_path / "holed", msgs))
+    assert (r.missing, r.largest_gap_s) == (10, pytest.approx(11e-3))
+    assert r.metrics.n_samples == 390
+    assert reports_to_json([r])["bags"][0]["missing_samples"] == 10
+    con = Console(record=True, width=220)
+    render_table([r], con)
+    text = " ".join(con.export_text().split())  # the line may wrap
+    assert "10 samples missing in gaps (longest step 11 ms)" in text
+    whole = analyze_bag(bag)
+    assert (whole.missing, whole.largest_gap_s) == (0, pytest.approx(1e-3))
+    con = Console(record=True, width=220)
+    render_table([whole], con)
+    assert "missing" not in con.export_text()

@@ -16,13 +16,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 
 from tvsmc_ros.analysis.series import Series, TopicNames, load_series
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 
-__all__ = ["BagReport", "analyze_bag", "render_table", "reports_to_json"]
+__all__ = ["BagReport", "analyze_bag", "missing_samples", "render_table", "reports_to_json"]
 
 PAPER_TF = 1.0
 """Paper's manoeuvre time tf [s] (used when a bag has no diagnostics)."""
@@ -52,6 +53,11 @@ class BagReport:
         Final adaptive estimates per joint.
     dropped : int
         Samples left out because ``e1`` or ``tau`` was NaN.
+    missing : int
+        Samples absent from the record's own grid (:func:`missing_samples`): a gap in the
+        recording, which the integrals bridge with one long step.
+    largest_gap_s : float
+        Longest step between two consecutive samples [s].
     """
 
     label: str
@@ -60,6 +66,8 @@ class BagReport:
     window_manoeuvre: tuple[float, float]
     estimates: dict[str, tuple[float, ...]]
     dropped: int
+    missing: int = 0
+    largest_gap_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary."""
@@ -73,12 +81,30 @@ class BagReport:
             "tau_source": s.tau_source,
             "window_manoeuvre_s": list(self.window_manoeuvre),
             "dropped_samples": self.dropped,
+            "missing_samples": self.missing,
+            "largest_gap_s": self.largest_gap_s,
             "metrics": self.metrics.to_dict(),
             "estimates": {
                 k: [float(x) if math.isfinite(x) else None for x in v]
                 for k, v in self.estimates.items()
             },
         }
+
+
+def missing_samples(t_ns: NDArray[np.int64]) -> tuple[int, float]:
+    """Samples missing from the grid of sample stamps ``t_ns`` [ns], and the longest step [s].
+
+    The grid period is the median of the positive steps (a recording at the control period h
+    has h almost everywhere); a step dt > 1.5 h misses ``round(dt / h) - 1`` samples. Repeated
+    stamps are not steps. (0, 0.0) with fewer than two distinct stamps.
+    """
+    steps = np.diff(np.unique(np.asarray(t_ns, dtype=np.int64)))
+    if steps.size == 0:
+        return 0, 0.0
+    h = float(np.median(steps))  # > 0: unique stamps give positive steps only
+    long = steps[steps > 1.5 * h]
+    missing = int(np.sum(np.rint(long / h).astype(np.int64) - 1))
+    return missing, float(steps.max()) / 1e9
 
 
 def analyze_bag(
@@ -139,7 +165,8 @@ def analyze_bag(
     )
     name = label or s.controller or Path(str(path)).name
     wm = (m.window[0] - t0, m.window[1] - t0)
-    return BagReport(name, s, m, wm, s.estimates(), int((~ok).sum()))
+    missing, gap = missing_samples(s.t_ns)
+    return BagReport(name, s, m, wm, s.estimates(), int((~ok).sum()), missing, gap)
 
 
 def reports_to_json(reports: Sequence[BagReport]) -> dict[str, Any]:
@@ -217,5 +244,11 @@ def render_table(reports: Sequence[BagReport], console: Console | None = None) -
             f"(t ∈ [{m.window[0]:g}, {m.window[1]:g}] s, {m.n_samples} samples), t0 = {m.t0:g} s, "
             f"tf = {m.tf:g} s, τmax = {m.tau_max:g} N m, torque from {r.series.tau_source}"
             + (f", {r.dropped} samples without e1/τ left out" if r.dropped else "")
+            + (
+                f", [yellow]{r.missing} samples missing in gaps (longest step "
+                f"{r.largest_gap_s * 1e3:.3g} ms)[/]"
+                if r.missing
+                else ""
+            )
         )
     out.print(ISV_NOTE)
