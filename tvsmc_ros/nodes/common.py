@@ -19,6 +19,7 @@ __all__ = [
     "CLOCK_PUB_QOS",
     "CLOCK_QOS",
     "LATEST_QOS",
+    "REFERENCE_PUB_QOS",
     "REFERENCE_QOS",
     "STREAM_PUB_QOS",
     "STREAM_QOS",
@@ -33,6 +34,19 @@ __all__ = [
 REFERENCE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+#: /reference publisher: as REFERENCE_QOS, with a history of 100 windows. With depth 1 a reader
+#: that stalls while two windows go out never gets the first (a reliable KEEP_LAST writer
+#: replaces an unacknowledged sample): a lockstep bag recorded under heavy CPU steal held 97 of
+#: 100 windows, one hole of 102 steps uncovered (D20). 100 windows are 10 s of a 1 kHz run,
+#: 3 s of the fastest lockstep here, about 1.2 MB. A late joiner with a depth-1 subscription (the
+#: controller) still keeps only the newest.
+REFERENCE_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )

@@ -2,8 +2,9 @@
 
 Each window holds ``preview_points`` points on the control grid k h: header.stamp = time of
 points[0], points[i].time_from_start = i h, positions/velocities/accelerations = q_d, q̇_d, q̈_d
-from :func:`tvsmc_ros.core.trajectories.make_reference`. QoS reliable + transient_local, depth
-1: a late joiner gets the current window.
+from :func:`tvsmc_ros.core.trajectories.make_reference`. QoS reliable + transient_local with a
+history of 100 windows (``REFERENCE_PUB_QOS``): a late joiner with a depth-1 subscription gets
+the current window, and a reader that stalls still gets every window (D20).
 
 lockstep
     The reference time is the plant's time (epoch 0), so points are ``sample(k h)`` exactly as
@@ -40,7 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.config import ConfigError, one_of, positive
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.core.trajectories import PROFILES, make_reference
-from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_QOS, time_to_ns
+from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_PUB_QOS, time_to_ns
 from tvsmc_ros.nodes.messages import reference_bytes
 from tvsmc_ros.nodes.params import declare, declare_time_mode
 from tvsmc_ros.nodes.process import run_node
@@ -98,7 +99,7 @@ class TrajectoryNode(Node):
             )
         self.time_mode = declare_time_mode(self)
         self.published = 0
-        self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_QOS)
+        self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_PUB_QOS)
         self.window_k0 = 0
         if self.time_mode == "lockstep":
             self.epoch_ns = 0
