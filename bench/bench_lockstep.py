@@ -151,13 +151,10 @@ def _floor_bytes() -> dict[str, bytes]:
     the graph sends (2 joints; the controller's 16 diagnostics rows and layout labels)."""
     import numpy as np
 
+    from tvsmc_ros.analysis.series import KNOWN_FIELDS as fields  # RTVSMC's diagnostics rows
     from tvsmc_ros.nodes.messages import CommandCodec, StateCodec, clock_bytes, diagnostics_bytes
 
     t_ns, joints, two = 12_345_000_000, ["joint1", "joint2"], np.array([0.1, 0.2])
-    fields = (
-        "e1 e2 s z tau_unsat tau_cmd saturated t_manoeuvre tf tau_max delta d0 d1 d2 "
-        "rejected_inputs safe_hold"
-    ).split()  # ARCHITECTURE.md "Diagnostics fields", RTVSMC
     return {
         "state": StateCodec(joints).encode(t_ns, two, two, two),
         "clock": clock_bytes(t_ns),

@@ -40,7 +40,6 @@ use_sim_time : bool
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -48,7 +47,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -266,38 +265,25 @@ class Recorder(Node):
 
         A stop signal ends the spin loop at once, but DDS may already have received (and
         acknowledged to the publisher) messages the executor has not yet taken: closing then
-        would lose them (D18). This spins until nothing new was written for
-        :data:`DRAIN_IDLE_S` or ``drain_timeout`` [s] have passed; no new topic is subscribed.
-        A further SIGINT/SIGTERM ends the drain.
+        would lose them (D18). This spins (:func:`..process.spin_loop`, so a further SIGINT or
+        SIGTERM ends it) until nothing new was written for :data:`DRAIN_IDLE_S` or
+        ``drain_timeout`` [s] have passed; no new topic is subscribed.
         """
         if self.drain_timeout <= 0.0 or not self._subs or not rclpy.ok():
             return 0
         self._discovery_timer.cancel()
-        stop: list[int] = []
-        old = {
-            sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-            for sig in (signal.SIGINT, signal.SIGTERM)
-        }
-        start = last = self.written()
-        t0 = idle_since = time.monotonic()
-        executor.add_node(self)
-        try:
-            while rclpy.ok() and not stop:
-                executor.spin_once(timeout_sec=DRAIN_IDLE_S / 5)
-                now, n = time.monotonic(), self.written()
-                if n != last:
-                    last, idle_since = n, now
-                elif now - idle_since >= DRAIN_IDLE_S:
-                    break
-                if now - t0 >= self.drain_timeout:
-                    break
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            executor.remove_node(self)
-            for sig, handler in old.items():
-                signal.signal(sig, handler)
-        return last - start
+        start = self.written()
+        last = [start, time.monotonic()]  # messages written, when that count last changed
+        t0 = last[1]
+
+        def done() -> bool:
+            now, n = time.monotonic(), self.written()
+            if n != last[0]:
+                last[:] = [n, now]
+            return now - last[1] >= DRAIN_IDLE_S or now - t0 >= self.drain_timeout
+
+        spin_loop(self, executor, done=done, timeout=DRAIN_IDLE_S / 5)
+        return self.written() - start
 
     @property
     def subscribed_topics(self) -> tuple[str, ...]:
