@@ -4,7 +4,8 @@
 Realtime (one graph, tests in order): a plant gap, a stale /reference, a killed and restarted
 controller, a killed trajectory node. Lockstep (one graph): a killed and restarted controller,
 then a recorder per signal, the bag read back by rosbags (SIGKILL: after ``tvsmc recover``,
-compared with an independent count of the complete chunks).
+compared with an independent count of the complete chunks), then a recorder stopped
+(SIGSTOP) and resumed while /reference windows go out (D20).
 """
 
 from __future__ import annotations
@@ -62,8 +63,9 @@ class Run:
         return [(t, r) for t, r in self.inj.seen.diags if t > t_ns]
 
 
-def _start(tmp: Path, env: dict[str, str], overrides: dict, nodes: tuple[str, ...],
-           probe: str) -> Run:
+def _start(
+    tmp: Path, env: dict[str, str], overrides: dict, nodes: tuple[str, ...], probe: str
+) -> Run:
     params = write_params(tmp / "params.yaml", overrides)
     inj = Injector(probe)
     procs = {n: start_node(n, params, env, tmp / "logs") for n in nodes}
@@ -90,8 +92,13 @@ def rt(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
         plant={"duration": 0.0, "command_timeout": COMMAND_TIMEOUT},
         controller={"state_timeout": STATE_TIMEOUT, "reference_timeout": REFERENCE_TIMEOUT},
     )
-    run = _start(tmp_path_factory.mktemp("rt"), ros_env, ov,
-                 ("trajectory", "controller", "plant"), "rt_fault_probe")
+    run = _start(
+        tmp_path_factory.mktemp("rt"),
+        ros_env,
+        ov,
+        ("trajectory", "controller", "plant"),
+        "rt_fault_probe",
+    )
     try:
         ok = run.inj.spin_until(lambda: len(run.inj.seen.diags) > 500, 60.0)
         assert ok, run.all_logs()
@@ -167,7 +174,6 @@ class TestRealtime:
         for _, r in held:  # holding the measured position: small error, bounded torque
             assert np.max(np.abs(r["tau_cmd"])) <= 50.0
 
-
     def test_rt_controller_sigkill_plant_zero_torque_then_restart_rearms(self, rt: Run) -> None:
         rt.procs["controller"].send_signal(signal.SIGKILL)
         rt.procs["controller"].wait(timeout=10)
@@ -211,7 +217,6 @@ class TestRealtime:
         assert np.isfinite(q_arm).all()
         assert sum(1 for _, r in rows if r["safe_hold"][0] == 0.0) > 1000
 
-
     def test_rt_trajectory_sigkill_controller_holds(self, rt: Run) -> None:
         t_kill = rt.latest_state()
         rt.procs["trajectory"].send_signal(signal.SIGKILL)
@@ -241,8 +246,13 @@ class TestRealtime:
 
 # --- recorder -----------------------------------------------------------------------------------
 
-TOPICS = ["/clock", "/joint_states", "/reference", "/effort_controller/commands",
-          "/tvsmc/diagnostics"]
+TOPICS = [
+    "/clock",
+    "/joint_states",
+    "/reference",
+    "/effort_controller/commands",
+    "/tvsmc/diagnostics",
+]
 
 
 def _complete_chunk_messages(mcap: Path) -> int:
@@ -255,8 +265,11 @@ def _complete_chunk_messages(mcap: Path) -> int:
         try:
             for rec in StreamReader(fh, emit_chunks=True, validate_crcs=True).records:
                 if isinstance(rec, Chunk):
-                    n += sum(1 for r in breakup_chunk(rec, validate_crc=True)
-                             if type(r).__name__ == "Message")
+                    n += sum(
+                        1
+                        for r in breakup_chunk(rec, validate_crc=True)
+                        if type(r).__name__ == "Message"
+                    )
         except Exception:  # noqa: BLE001 - the killed file ends in a broken record
             pass
     return n
@@ -268,8 +281,11 @@ def _stamps(bag: Path) -> tuple[dict[str, int], list[int], list[int]]:
 
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        conns = [c for c in reader.connections
-                 if c.topic in ("/joint_states", "/effort_controller/commands")]
+        conns = [
+            c
+            for c in reader.connections
+            if c.topic in ("/joint_states", "/effort_controller/commands")
+        ]
         stamps: list[int] = []
         answered: list[int] = []
         for con, _, raw in reader.messages(connections=conns):
@@ -333,8 +349,9 @@ class TestLockstep:
         t_first, first = run.diags_after(t_kill - 1)[0]
         assert first["t_manoeuvre"][0] == pytest.approx((t_first - t_kill) / 1e9, abs=1e-9)
 
-    @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
-                             ids=["SIGINT", "SIGTERM", "SIGKILL"])
+    @pytest.mark.parametrize(
+        "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["SIGINT", "SIGTERM", "SIGKILL"]
+    )
     def test_recorder_interrupted_mid_run(
         self, lockstep_forever: Run, tmp_path: Path, sig: int
     ) -> None:
@@ -343,8 +360,9 @@ class TestLockstep:
         run = lockstep_forever
         tag = f"_{signal.Signals(sig).name}"
         bag = tmp_path / "bag"
-        rec = start_node("recorder", run.params, run.env, run.logs,
-                         extra=["-p", f"output:={bag}"], tag=tag)
+        rec = start_node(
+            "recorder", run.params, run.env, run.logs, extra=["-p", f"output:={bag}"], tag=tag
+        )
         try:
             # every subscription matched and receiving (under load, the recorder was once seen
             # to get no /reference at all in 1.5 s of recording: discovery still under way)
@@ -391,3 +409,77 @@ class TestLockstep:
         window = [t for t in unique if min(cmds) <= t <= max(cmds)]
         assert len(window) > 300 and all(t in cmds for t in window), "lost commands"
         assert counts["/reference"] >= 1
+
+    def test_a_stalled_recorder_keeps_every_reference_window(
+        self, lockstep_forever: Run, tmp_path: Path
+    ) -> None:
+        """D20: the recorder is stopped (SIGSTOP) while the trajectory node publishes at least
+        two /reference windows, then resumed. Every window a witness subscription in this
+        process saw in the recorded interval is in the bag (with a depth-1 /reference writer,
+        the windows published during the stall were lost: the writer replaces a sample its
+        stalled reader has not acknowledged)."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from trajectory_msgs.msg import JointTrajectory
+
+        from tvsmc_ros.nodes.common import time_to_ns
+
+        run = lockstep_forever
+        witnessed: list[int] = []
+        witness_qos = QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+        )
+        sub = run.inj.node.create_subscription(
+            JointTrajectory,
+            "/reference",
+            lambda m: witnessed.append(time_to_ns(m.header.stamp)),
+            witness_qos,
+        )
+        tag = "_SIGSTOP"
+        bag = tmp_path / "bag"
+        rec = start_node(
+            "recorder", run.params, run.env, run.logs, extra=["-p", f"output:={bag}"], tag=tag
+        )
+        try:
+            ready = run.inj.spin_until(
+                lambda: all(f"first message on {t}\n" in run.log(f"recorder{tag}") for t in TOPICS),
+                60.0,
+            )
+            assert ready, run.log(f"recorder{tag}")
+            run.inj.spin_for(1.0)  # past the history a late joiner is repaired with (D19)
+            t_live = run.latest_state()
+            rec.send_signal(signal.SIGSTOP)
+            t_stop = max(t for t, *_ in run.inj.seen.states)
+            # windows go out every 100 steps (preview_points / 2): 350 steps are 3 windows,
+            # and well under the 1000 samples the stream writers keep for a stalled reader
+            ok = run.inj.spin_until(lambda: run.inj.seen.states[-1][0] >= t_stop + 350 * H_NS, 60.0)
+            t_cont = max(t for t, *_ in run.inj.seen.states)
+            rec.send_signal(signal.SIGCONT)
+            assert ok, run.all_logs()
+            n0 = len(run.inj.seen.states)
+            assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
+            t_sig = run.latest_state()
+            code = stop_proc(rec, signal.SIGINT, timeout=20)
+        finally:
+            if rec.poll() is None:
+                rec.send_signal(signal.SIGCONT)
+                rec.kill()
+            run.inj.node.destroy_subscription(sub)
+        assert code == 0, run.log(f"recorder{tag}")
+        during = [t for t in witnessed if t_stop < t <= t_cont]
+        assert len(during) >= 2, ("the stall did not span two windows", during, t_stop, t_cont)
+        with AnyReader([bag]) as reader:
+            conns = [c for c in reader.connections if c.topic == "/reference"]
+            recorded = set()
+            for con, _, raw in reader.messages(connections=conns):
+                stamp = reader.deserialize(raw, con.msgtype).header.stamp
+                recorded.add(stamp.sec * 10**9 + stamp.nanosec)
+        expected = sorted(t for t in set(witnessed) if t_live <= t <= t_sig - 500 * H_NS)
+        missing = [t for t in expected if t not in recorded]
+        assert len(expected) >= 10 and not missing, (
+            f"{len(missing)} of {len(expected)} windows missing from the bag: {missing}; "
+            f"stalled from {t_stop} to {t_cont} ns"
+        )
+        # the stall stayed inside the stream writers' history: no state lost either
+        counts, stamps, _answered = _stamps(bag)
+        unique = sorted({t for t in stamps if t >= t_live})
+        assert unique == list(range(unique[0], unique[-1] + H_NS, H_NS)), "a gap in the states"
