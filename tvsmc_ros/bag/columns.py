@@ -829,7 +829,9 @@ class _TrajectorySink:
         fields = []
         for k, f in enumerate(("positions", "velocities", "accelerations")):
             if m and n and all(counts[k] == n for counts in shape):  # every point filled
-                fields.append(np.stack([arrays[f"{i}.{f}"] for i in range(m)], axis=1))
+                # one concatenate of the m (rows, n) blocks: cheaper than np.stack's m expands
+                block = np.concatenate([arrays[f"{i}.{f}"] for i in range(m)], axis=1)
+                fields.append(block.reshape(rows, m, n))
                 continue
             block = np.full((rows, m, n), np.nan)
             for i, counts in enumerate(shape):
