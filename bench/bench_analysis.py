@@ -40,13 +40,14 @@ from typing import BinaryIO
 import numpy as np
 import zstandard
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tvsmc_ros.analysis.series import KNOWN_FIELDS  # noqa: E402
+
 NS = 1_000_000_000
 H_NS = 1_000_000
 N_JOINTS = 2
-FIELDS = (
-    "e1 e2 s z tau_unsat tau_cmd saturated t_manoeuvre tf tau_max delta d0 d1 d2 "
-    "rejected_inputs safe_hold"
-).split()
+FIELDS = list(KNOWN_FIELDS)
+"""The diagnostics rows the controller publishes (docs/ARCHITECTURE.md), in its order."""
 CHUNK_SAMPLES = 2000  # divides 10 s: stamp-label lengths never change inside a chunk
 MAGIC = b"\x89MCAP0\r\n"
 TOPICS = {
