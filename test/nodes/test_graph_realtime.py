@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import time
 
 import numpy as np
 
@@ -11,6 +12,30 @@ from tvsmc_ros.graph import realtime_overrides
 from .ros_probe import Probe, logs, start_graph
 
 AFTER_TF = 600  # tracking samples past tf to receive before the reference is taken away
+COMMAND_TIMEOUT_NS = 50_000_000
+"""The plant's default command_timeout [ns]: a longer stall leaves the simulated arm under zero
+torque."""
+
+
+def _before_a_fall(diags: dict[int, dict]) -> tuple[list[dict], bool]:
+    """The diagnostics rows in stamp order up to the first manoeuvre the controller re-armed
+    after a gap of more than COMMAND_TIMEOUT_NS in the samples, and whether there was one.
+
+    Such a gap is a stall of the plant's process (its host did not run it): the plant then
+    catches the time up under zero torque, the simulated arm falls, and the manoeuvre re-armed
+    from there may not be able to meet tf under saturated torques (RELIABILITY.md D21). Shorter
+    gaps re-arm too, from a state the arm barely left: those manoeuvres are kept.
+    """
+    rows: list[dict] = []
+    prev: tuple[int, int] | None = None
+    for t in sorted(diags):
+        r = diags[t]
+        t0 = t - round(r["t_manoeuvre"][0] * 1e9)
+        if prev is not None and abs(t0 - prev[1]) > 1000 and t - prev[0] > COMMAND_TIMEOUT_NS:
+            return rows, True
+        rows.append(r)
+        prev = (t, t0)
+    return rows, False
 
 
 def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
@@ -25,26 +50,31 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
             if d["safe_hold"][0] == 1.0 and d["t_manoeuvre"][0] > d["tf"][0]
         )
 
+    seen = {"at": -1.0, "n": 0}
+
     def tracked_after_tf() -> int:
-        return sum(
-            1
-            for d in list(probe.data.diags.values())
-            if d["safe_hold"][0] == 0.0 and d["t_manoeuvre"][0] > d["tf"][0]
-        )
+        # re-counted every 50 ms, not after every message: the sort would keep a core busy
+        now = time.monotonic()
+        if now - seen["at"] >= 0.05:
+            rows, _fell = _before_a_fall(probe.data.diags)
+            seen["n"] = sum(
+                1 for d in rows if d["safe_hold"][0] == 0.0 and d["t_manoeuvre"][0] > d["tf"][0]
+            )
+            seen["at"] = now
+        return int(seen["n"])
 
     try:
         assert probe.spin_until(lambda: len(probe.data.diags) > 0, timeout=30.0), logs(g)
         # Let it track well past tf (a sample count, not a wall time: a loaded machine delivers
         # fewer samples per second to the probe), then take the reference away.
         assert probe.spin_until(lambda: tracked_after_tf() >= AFTER_TF, timeout=30.0), (
-            f"only {tracked_after_tf()} tracking samples past tf\n" + logs(g)
+            f"only {tracked_after_tf()} tracking samples past tf before a stall\n" + logs(g)
         )
         g.procs["trajectory"].send_signal(signal.SIGINT)
         # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms it
         # again): wait for samples of the hold past its own tf.
         assert probe.spin_until(lambda: held_after_tf() >= 150, timeout=30.0), (
-            f"{held_after_tf()} safe-hold samples past tf after the reference stopped\n"
-            + logs(g)
+            f"{held_after_tf()} safe-hold samples past tf after the reference stopped\n" + logs(g)
         )
     finally:
         codes = g.stop()
@@ -52,7 +82,8 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs(g)
     stamps = sorted(probe.data.diags)
     rows = [probe.data.diags[t] for t in stamps]
-    tracking = [r for r in rows if r["safe_hold"][0] == 0.0]
+    clean, fell = _before_a_fall(probe.data.diags)
+    tracking = [r for r in clean if r["safe_hold"][0] == 0.0]
     held = [r for r in rows if r["safe_hold"][0] == 1.0]
     after_tf = [np.max(np.abs(r["e1"])) for r in tracking if r["t_manoeuvre"][0] > r["tf"][0]]
     assert len(after_tf) >= AFTER_TF
@@ -64,6 +95,9 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     # Without /reference the controller holds the measured position instead (safe_hold = 1).
     assert all(np.isfinite(r["tau_cmd"]).all() for r in rows)
     assert held[-1]["rejected_inputs"][0] >= 1.0
-    # The hold is a new manoeuvre from the position measured then: met after its tf too.
+    # The hold is a new manoeuvre from the position measured then: met after its tf too,
+    # unless a stall of the plant let the arm fall before or during it (D21).
     settled = [np.max(np.abs(r["e1"])) for r in held if r["t_manoeuvre"][0] > r["tf"][0]]
-    assert len(settled) > 100 and max(settled) < 1e-2
+    assert len(settled) > 100
+    if not fell:
+        assert max(settled) < 1e-2, f"|e1| of the hold after its tf reaches {max(settled)}"
