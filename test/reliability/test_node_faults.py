@@ -299,6 +299,26 @@ def _stamps(bag: Path) -> tuple[dict[str, int], list[int], list[int]]:
     return counts, stamps, answered
 
 
+def _recording_live(run: Run, tag: str) -> int:
+    """Wait until the recorder ``recorder<tag>`` takes the live stream; the newest stamp then.
+
+    First every subscription is matched and receiving (under load, the recorder was once seen
+    to get no /reference at all in 1.5 s of recording: discovery still under way). Before the
+    live stream, the bag holds what the transient-local writers still had (up to 1000
+    samples, 0.4-0.7 s of this graph), and that history may have a hole: the graph runs on
+    while the writer repairs the late joiner and evicts its oldest samples (D19); "first
+    message" is the history's first. Losses are judged from 1 s later, when that repair is
+    long over.
+    """
+    ready = run.inj.spin_until(
+        lambda: all(f"first message on {t}\n" in run.log(f"recorder{tag}") for t in TOPICS),
+        60.0,
+    )
+    assert ready, run.log(f"recorder{tag}")
+    run.inj.spin_for(1.0)
+    return run.latest_state()
+
+
 @pytest.fixture(scope="class")
 def lockstep_forever(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
     """A lockstep graph that runs until stopped; recorders come and go on it."""
@@ -364,20 +384,7 @@ class TestLockstep:
             "recorder", run.params, run.env, run.logs, extra=["-p", f"output:={bag}"], tag=tag
         )
         try:
-            # every subscription matched and receiving (under load, the recorder was once seen
-            # to get no /reference at all in 1.5 s of recording: discovery still under way)
-            ready = run.inj.spin_until(
-                lambda: all(f"first message on {t}\n" in run.log(f"recorder{tag}") for t in TOPICS),
-                60.0,
-            )
-            assert ready, run.log(f"recorder{tag}")
-            # From here on the recorder takes the live stream. Before it, the bag holds what the
-            # transient-local writers still had (up to 1000 samples, 0.4-0.7 s of this graph),
-            # and that history may have a hole: the graph runs on while the writer repairs the
-            # late joiner and evicts its oldest samples (D19); "first message" is the history's
-            # first. Losses are judged from 1 s later, when that repair is long over.
-            run.inj.spin_for(1.0)
-            t_live = run.latest_state()
+            t_live = _recording_live(run, tag)
             n0 = len(run.inj.seen.states)
             assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
             t_sig = run.latest_state()
@@ -440,13 +447,7 @@ class TestLockstep:
             "recorder", run.params, run.env, run.logs, extra=["-p", f"output:={bag}"], tag=tag
         )
         try:
-            ready = run.inj.spin_until(
-                lambda: all(f"first message on {t}\n" in run.log(f"recorder{tag}") for t in TOPICS),
-                60.0,
-            )
-            assert ready, run.log(f"recorder{tag}")
-            run.inj.spin_for(1.0)  # past the history a late joiner is repaired with (D19)
-            t_live = run.latest_state()
+            t_live = _recording_live(run, tag)
             rec.send_signal(signal.SIGSTOP)
             t_stop = max(t for t, *_ in run.inj.seen.states)
             # windows go out every 100 steps (preview_points / 2): 350 steps are 3 windows,
