@@ -7,19 +7,17 @@ import time
 
 import numpy as np
 
-from tvsmc_ros.graph import realtime_overrides
+from tvsmc_ros.graph import load_params, realtime_overrides
 
 from .ros_probe import Probe, logs, start_graph
 
 AFTER_TF = 600  # tracking samples past tf to receive before the reference is taken away
-COMMAND_TIMEOUT_NS = 50_000_000
-"""The plant's default command_timeout [ns]: a longer stall leaves the simulated arm under zero
-torque."""
 
 
-def _before_a_fall(diags: dict[int, dict]) -> tuple[list[dict], bool]:
+def _before_a_fall(diags: dict[int, dict], command_timeout_ns: int) -> tuple[list[dict], bool]:
     """The diagnostics rows in stamp order up to the first manoeuvre the controller re-armed
-    after a gap of more than COMMAND_TIMEOUT_NS in the samples, and whether there was one.
+    after a gap of more than the plant's ``command_timeout_ns`` in the samples (a longer stall
+    leaves the simulated arm under zero torque), and whether there was one.
 
     Such a gap is a stall of the plant's process (its host did not run it): the plant then
     catches the time up under zero torque, the simulated arm falls, and the manoeuvre re-armed
@@ -31,7 +29,7 @@ def _before_a_fall(diags: dict[int, dict]) -> tuple[list[dict], bool]:
     for t in sorted(diags):
         r = diags[t]
         t0 = t - round(r["t_manoeuvre"][0] * 1e9)
-        if prev is not None and abs(t0 - prev[1]) > 1000 and t - prev[0] > COMMAND_TIMEOUT_NS:
+        if prev is not None and abs(t0 - prev[1]) > 1000 and t - prev[0] > command_timeout_ns:
             return rows, True
         rows.append(r)
         prev = (t, t0)
@@ -41,6 +39,8 @@ def _before_a_fall(diags: dict[int, dict]) -> tuple[list[dict], bool]:
 def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
     overrides = realtime_overrides(plant={"duration": 0.0}, controller={"reference_timeout": 0.3})
     g = start_graph(tmp_path, ros_env, overrides)
+    plant = load_params(g.params_file)["plant"]["ros__parameters"]
+    command_timeout_ns = round(plant["command_timeout"] * 1e9)
     probe = Probe("test_probe_rt", states=False)
 
     def held_after_tf() -> int:
@@ -56,7 +56,7 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
         # re-counted every 50 ms, not after every message: the sort would keep a core busy
         now = time.monotonic()
         if now - seen["at"] >= 0.05:
-            rows, _fell = _before_a_fall(probe.data.diags)
+            rows, _fell = _before_a_fall(probe.data.diags, command_timeout_ns)
             seen["n"] = sum(
                 1 for d in rows if d["safe_hold"][0] == 0.0 and d["t_manoeuvre"][0] > d["tf"][0]
             )
@@ -82,7 +82,7 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs(g)
     stamps = sorted(probe.data.diags)
     rows = [probe.data.diags[t] for t in stamps]
-    clean, fell = _before_a_fall(probe.data.diags)
+    clean, fell = _before_a_fall(probe.data.diags, command_timeout_ns)
     tracking = [r for r in clean if r["safe_hold"][0] == 0.0]
     held = [r for r in rows if r["safe_hold"][0] == 1.0]
     after_tf = [np.max(np.abs(r["e1"])) for r in tracking if r["t_manoeuvre"][0] > r["tf"][0]]

@@ -275,8 +275,9 @@ def _complete_chunk_messages(mcap: Path) -> int:
     return n
 
 
-def _stamps(bag: Path) -> tuple[dict[str, int], list[int], list[int]]:
-    """Per-topic counts, /joint_states header stamps and the stamps the commands answer."""
+def _stamps(bag: Path) -> tuple[dict[str, int], list[int], list[int], list[int]]:
+    """Per-topic counts, /joint_states header stamps, the stamps the commands answer and the
+    /reference windows' header stamps."""
     from tvsmc_ros.core.timebase import parse_stamp_label
 
     with AnyReader([bag]) as reader:
@@ -284,19 +285,22 @@ def _stamps(bag: Path) -> tuple[dict[str, int], list[int], list[int]]:
         conns = [
             c
             for c in reader.connections
-            if c.topic in ("/joint_states", "/effort_controller/commands")
+            if c.topic in ("/joint_states", "/effort_controller/commands", "/reference")
         ]
         stamps: list[int] = []
         answered: list[int] = []
+        windows: list[int] = []
         for con, _, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, con.msgtype)
             if con.topic == "/joint_states":
                 stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            elif con.topic == "/reference":
+                windows.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
             else:
                 t = parse_stamp_label(msg.layout.dim[1].label)
                 assert t is not None
                 answered.append(t)
-    return counts, stamps, answered
+    return counts, stamps, answered, windows
 
 
 def _recording_live(run: Run, tag: str) -> int:
@@ -398,11 +402,11 @@ class TestLockstep:
             expected = _complete_chunk_messages(next(bag.glob("*.mcap")))
             res = tvsmc(["recover", str(bag), "--out", str(tmp_path / "fixed")], run.env, 60)
             assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
-            counts, stamps, answered = _stamps(tmp_path / "fixed")
+            counts, stamps, answered, _windows = _stamps(tmp_path / "fixed")
             assert sum(counts.values()) == expected, (counts, expected)
         else:
             assert code == 0, run.log(f"recorder{tag}")
-            counts, stamps, answered = _stamps(bag)
+            counts, stamps, answered, _windows = _stamps(bag)
             doc = yaml.safe_load((bag / "metadata.yaml").read_text())
             assert doc["rosbag2_bagfile_information"]["message_count"] == sum(counts.values())
             assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
@@ -468,12 +472,8 @@ class TestLockstep:
         assert code == 0, run.log(f"recorder{tag}")
         during = [t for t in witnessed if t_stop < t <= t_cont]
         assert len(during) >= 2, ("the stall did not span two windows", during, t_stop, t_cont)
-        with AnyReader([bag]) as reader:
-            conns = [c for c in reader.connections if c.topic == "/reference"]
-            recorded = set()
-            for con, _, raw in reader.messages(connections=conns):
-                stamp = reader.deserialize(raw, con.msgtype).header.stamp
-                recorded.add(stamp.sec * 10**9 + stamp.nanosec)
+        _counts, stamps, _answered, windows = _stamps(bag)
+        recorded = set(windows)
         expected = sorted(t for t in set(witnessed) if t_live <= t <= t_sig - 500 * H_NS)
         missing = [t for t in expected if t not in recorded]
         assert len(expected) >= 10 and not missing, (
@@ -484,5 +484,4 @@ class TestLockstep:
         # itself may have a hole: a sample the shared-memory transport could not hand to the
         # stopped reader is repaired from the writer's 1000-sample history only if the repair
         # comes before its eviction, as for a late joiner, D19. Seen once in CI: 92 states.)
-        _counts, stamps, _answered = _stamps(bag)
         assert max(stamps) >= t_sig - 100 * H_NS, "the live states after the stall are lost"
