@@ -26,7 +26,10 @@ PERIOD_NS = 20_000_000
 # strays, writes JSON to argv[1].
 SUBSCRIBER = textwrap.dedent(
     """
-    import importlib, json, sys, time
+    import faulthandler, importlib, json, sys, time
+    # a hang (D11: seen once here, in CI of session 7) ends with every thread's stack on stderr,
+    # before the test's 60 s wait runs out; the normal run ends within ~32 s
+    faulthandler.dump_traceback_later(50, exit=True)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
