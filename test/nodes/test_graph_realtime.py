@@ -2,102 +2,112 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
-from tvsmc_ros.graph import load_params, realtime_overrides
+from tvsmc_ros.graph import Graph, realtime_overrides
 
 from .ros_probe import Probe, logs, start_graph
 
 AFTER_TF = 600  # tracking samples past tf to receive before the reference is taken away
+HELD_AFTER_TF = 150  # safe-hold samples past the hold's own tf to receive
+TRIALS = 3  # graphs started at most: a trial the plant's watchdog tripped in is void
+_TRIP = re.compile(r"watchdog: no command fresher than command_timeout .* at t=(\d+) ns")
 
 
-def _before_a_fall(diags: dict[int, dict], command_timeout_ns: int) -> tuple[list[dict], bool]:
-    """The diagnostics rows in stamp order up to the first manoeuvre the controller re-armed
-    after a gap of more than the plant's ``command_timeout_ns`` in the samples (a longer stall
-    leaves the simulated arm under zero torque), and whether there was one.
-
-    Such a gap is a stall of the plant's process (its host did not run it): the plant then
-    catches the time up under zero torque, the simulated arm falls, and the manoeuvre re-armed
-    from there may not be able to meet tf under saturated torques (RELIABILITY.md D21). Shorter
-    gaps re-arm too, from a state the arm barely left: those manoeuvres are kept.
-    """
-    rows: list[dict] = []
-    prev: tuple[int, int] | None = None
-    for t in sorted(diags):
-        r = diags[t]
-        t0 = t - round(r["t_manoeuvre"][0] * 1e9)
-        if prev is not None and abs(t0 - prev[1]) > 1000 and t - prev[0] > command_timeout_ns:
-            return rows, True
-        rows.append(r)
-        prev = (t, t0)
-    return rows, False
+def _trip(g: Graph) -> str | None:
+    """The plant's first watchdog-trip line so far (the simulated arm ran under zero torque
+    for lack of a fresh command, and fell: RELIABILITY.md D21), or None."""
+    m = _TRIP.search(g.log("plant"))
+    return None if m is None else m.group(0)
 
 
-def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
+def _every(period_s: float, count: Callable[[], int]) -> Callable[[], int]:
+    """``count``, re-evaluated at most once every ``period_s`` [s] (the predicates below sort
+    or read files: evaluated on every message, they would keep a core busy)."""
+    seen = {"at": -1.0, "n": 0}
+
+    def throttled() -> int:
+        now = time.monotonic()
+        if now - seen["at"] >= period_s:
+            seen["n"], seen["at"] = count(), now
+        return int(seen["n"])
+
+    return throttled
+
+
+def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], str | None]:
+    """One graph: track past tf, take the reference away, hold. Returns the diagnostics rows
+    in stamp order and the plant's watchdog trip, if it reported one before the last sample
+    judged (the trial is then void: its tracking is not the controller's)."""
     overrides = realtime_overrides(plant={"duration": 0.0}, controller={"reference_timeout": 0.3})
-    g = start_graph(tmp_path, ros_env, overrides)
-    plant = load_params(g.params_file)["plant"]["ros__parameters"]
-    command_timeout_ns = round(plant["command_timeout"] * 1e9)
+    g = start_graph(tmp, ros_env, overrides)
     probe = Probe("test_probe_rt", states=False)
 
-    def held_after_tf() -> int:
+    def past_tf(hold: float) -> int:
         return sum(
             1
             for d in list(probe.data.diags.values())
-            if d["safe_hold"][0] == 1.0 and d["t_manoeuvre"][0] > d["tf"][0]
+            if d["safe_hold"][0] == hold and d["t_manoeuvre"][0] > d["tf"][0]
         )
 
-    seen = {"at": -1.0, "n": 0}
-
-    def tracked_after_tf() -> int:
-        # re-counted every 50 ms, not after every message: the sort would keep a core busy
-        now = time.monotonic()
-        if now - seen["at"] >= 0.05:
-            rows, _fell = _before_a_fall(probe.data.diags, command_timeout_ns)
-            seen["n"] = sum(
-                1 for d in rows if d["safe_hold"][0] == 0.0 and d["t_manoeuvre"][0] > d["tf"][0]
-            )
-            seen["at"] = now
-        return int(seen["n"])
-
+    tracked = _every(0.05, lambda: past_tf(0.0))
+    held = _every(0.05, lambda: past_tf(1.0))
+    tripped = _every(0.05, lambda: _trip(g) is not None)
+    trip = None
     try:
         assert probe.spin_until(lambda: len(probe.data.diags) > 0, timeout=30.0), logs(g)
         # Let it track well past tf (a sample count, not a wall time: a loaded machine delivers
         # fewer samples per second to the probe), then take the reference away.
-        assert probe.spin_until(lambda: tracked_after_tf() >= AFTER_TF, timeout=30.0), (
-            f"only {tracked_after_tf()} tracking samples past tf before a stall\n" + logs(g)
-        )
-        g.procs["trajectory"].send_signal(signal.SIGINT)
-        # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms it
-        # again): wait for samples of the hold past its own tf.
-        assert probe.spin_until(lambda: held_after_tf() >= 150, timeout=30.0), (
-            f"{held_after_tf()} safe-hold samples past tf after the reference stopped\n" + logs(g)
-        )
+        ok = probe.spin_until(lambda: tripped() or tracked() >= AFTER_TF, timeout=30.0)
+        trip = _trip(g)
+        assert ok or trip, f"only {tracked()} tracking samples past tf\n" + logs(g)
+        if trip is None:
+            g.procs["trajectory"].send_signal(signal.SIGINT)
+            # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms
+            # it again): wait for samples of the hold past its own tf.
+            ok = probe.spin_until(lambda: tripped() or held() >= HELD_AFTER_TF, timeout=30.0)
+            trip = _trip(g)
+            assert ok or trip, (
+                f"{held()} safe-hold samples past tf after the reference stopped\n" + logs(g)
+            )
     finally:
         codes = g.stop()
         probe.close()
     assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs(g)
-    stamps = sorted(probe.data.diags)
-    rows = [probe.data.diags[t] for t in stamps]
-    clean, fell = _before_a_fall(probe.data.diags, command_timeout_ns)
-    tracking = [r for r in clean if r["safe_hold"][0] == 0.0]
+    rows = [probe.data.diags[t] for t in sorted(probe.data.diags)]
+    # Whatever happened, the controller's commands stayed finite and on the control grid
+    # (realtime stamps: the plant aligns its start to a multiple of h).
+    assert all(np.isfinite(r["tau_cmd"]).all() for r in rows)
+    assert all(t % 1_000_000 == 0 for t in probe.data.diags)
+    return rows, trip
+
+
+def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
+    voided: list[str] = []
+    for n in range(TRIALS):
+        (tmp_path / f"trial{n}").mkdir()
+        rows, trip = _trial(tmp_path / f"trial{n}", ros_env)
+        if trip is None:
+            break
+        voided.append(trip)
+    else:
+        raise AssertionError(f"the plant's watchdog tripped in all {TRIALS} trials: {voided}")
+    tracking = [r for r in rows if r["safe_hold"][0] == 0.0]
     held = [r for r in rows if r["safe_hold"][0] == 1.0]
     after_tf = [np.max(np.abs(r["e1"])) for r in tracking if r["t_manoeuvre"][0] > r["tf"][0]]
     assert len(after_tf) >= AFTER_TF
     # (The realtime graph runs from its start: samples before the probe matched are not seen,
     # so nothing is asserted about the convergence phase before tf here.)
-    assert max(after_tf) < 1e-2, f"|e1| after tf reaches {max(after_tf)}"
-    # Realtime stamps are on the control grid (the plant aligns its start to a multiple of h).
-    assert all(t % 1_000_000 == 0 for t in stamps)
+    assert max(after_tf) < 1e-2, f"|e1| after tf reaches {max(after_tf)} (void trials: {voided})"
     # Without /reference the controller holds the measured position instead (safe_hold = 1).
-    assert all(np.isfinite(r["tau_cmd"]).all() for r in rows)
     assert held[-1]["rejected_inputs"][0] >= 1.0
-    # The hold is a new manoeuvre from the position measured then: met after its tf too,
-    # unless a stall of the plant let the arm fall before or during it (D21).
+    # The hold is a new manoeuvre from the position measured then: met after its tf too.
     settled = [np.max(np.abs(r["e1"])) for r in held if r["t_manoeuvre"][0] > r["tf"][0]]
-    assert len(settled) > 100
-    if not fell:
-        assert max(settled) < 1e-2, f"|e1| of the hold after its tf reaches {max(settled)}"
+    assert len(settled) >= HELD_AFTER_TF
+    assert max(settled) < 1e-2, f"|e1| of the hold after its tf reaches {max(settled)}"

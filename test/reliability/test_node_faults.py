@@ -121,6 +121,7 @@ class TestRealtime:
         samples return (t_manoeuvre restarts at 0)."""
         pattern = r"(no|stale|missing) (fresh )?(joint state|/joint_states)"
         log_before = len(rt.log("controller"))
+        plant_before = len(rt.log("plant"))
         t_gap = rt.latest_state()
         rt.procs["plant"].send_signal(signal.SIGSTOP)
         try:
@@ -139,6 +140,14 @@ class TestRealtime:
             "the controller said nothing while no state arrived (it reports the gap only "
             "when a state returns)\n" + during[-1500:]
         )
+        # The plant says what its host did to it: an overrun of about the stop (unthrottled:
+        # longer than command_timeout), caught up under the held command, then zero torque.
+        plant_log = rt.log("plant")[plant_before:]
+        late = [
+            float(ms) for ms in re.findall(r"overrun: the loop woke ([0-9.]+) ms late", plant_log)
+        ]
+        assert late and max(late) >= 550.0, f"no overrun of the 0.6 s stop reported\n{plant_log}"
+        assert "watchdog: no command fresher than command_timeout" in plant_log, plant_log
 
     def test_rt_stale_reference_holds_then_rearms(self, rt: Run) -> None:
         """/reference silent longer than reference_timeout: safe hold (safe_hold = 1, counted,
@@ -175,6 +184,7 @@ class TestRealtime:
             assert np.max(np.abs(r["tau_cmd"])) <= 50.0
 
     def test_rt_controller_sigkill_plant_zero_torque_then_restart_rearms(self, rt: Run) -> None:
+        plant_before = len(rt.log("plant"))
         rt.procs["controller"].send_signal(signal.SIGKILL)
         rt.procs["controller"].wait(timeout=10)
         t_kill = rt.latest_state()
@@ -216,6 +226,11 @@ class TestRealtime:
         assert np.allclose(arm["z"], arm["z"])  # finite forcing term at the arm
         assert np.isfinite(q_arm).all()
         assert sum(1 for _, r in rows if r["safe_hold"][0] == 0.0) > 1000
+        # the plant reported the trip and, once the new controller answered, its end
+        plant_log = rt.log("plant")[plant_before:]
+        trip = plant_log.find("watchdog: no command fresher than command_timeout")
+        assert trip >= 0, f"the plant did not report zero torque\n{plant_log}"
+        assert "watchdog: fresh command at" in plant_log[trip:], plant_log
 
     def test_rt_trajectory_sigkill_controller_holds(self, rt: Run) -> None:
         t_kill = rt.latest_state()

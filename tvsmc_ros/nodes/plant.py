@@ -26,7 +26,12 @@ realtime
     trajectory's grid; when the system clock is stepped (NTP, a resumed virtual machine)
     the stamps follow it by whole periods, the integration does not (its time is monotonic).
     The latest command is held; when its stamp is older than ``command_timeout`` the torque
-    is zero.
+    is zero. Both faults are reported (:class:`tvsmc_ros.core.loop_health.LoopHealth`): an
+    *overrun* (a wake-up one or more whole periods late; warning with how late) and a *watchdog
+    trip* (the arm integrated under zero torque after a first command; warning when it trips,
+    info when a fresh command is applied again); a summary of both is logged when the node
+    closes. A trip longer than a few tens of ms lets the simulated arm fall (RELIABILITY.md
+    D21).
 
 With ``wait_for_start`` the plant also waits for a call of its ``~/start`` service
 (std_srvs/Trigger) before step 0 (``tvsmc run`` starts it once the recorder is subscribed).
@@ -53,6 +58,7 @@ from std_srvs.srv import Trigger
 
 from tvsmc_ros.core.config import ConfigError, finite, one_of, positive
 from tvsmc_ros.core.disturbance import Disturbance
+from tvsmc_ros.core.loop_health import LoopHealth, WatchdogEvent
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.plant import Plant
 from tvsmc_ros.core.timebase import follow_clock_step, to_ns
@@ -73,6 +79,7 @@ from tvsmc_ros.nodes.realtime import (
 )
 
 _WARN_PERIOD = 1.0  # throttle period of repeated warnings [s]
+_OVERRUN_WARN_PERIOD = 5.0  # throttle period of warnings of overruns shorter than command_timeout
 
 
 class PlantNode(Node):
@@ -117,6 +124,7 @@ class PlantNode(Node):
         self._stop = threading.Event()
         self._start_requested = False
         self._published_ns = -1  # realtime: stamp of the newest published sample [ns]
+        self.health = LoopHealth(self.period_ns)  # realtime: overruns and watchdog trips
         self.create_service(Trigger, "~/start", self._on_start)
         self._warm_up()
         self.get_logger().info(
@@ -318,6 +326,7 @@ class PlantNode(Node):
             f"done after {self.k} steps (t={self.k * self.period_ns / 1e9:g} s) in {wall:.3f} "
             f"wall s ({self.k / wall:.1f} steps/s), q={self.plant.q.tolist()}, "
             f"{self.refused} commands refused"
+            + ("" if self.lockstep else f"; realtime: {self.health.summary()}")
         )
 
     # --- realtime ----------------------------------------------------------------------------
@@ -328,10 +337,26 @@ class PlantNode(Node):
         self._thread.start()
 
     def _torque_for(self, t_ns: int) -> np.ndarray:
-        """The held command, or zeros when none is fresher than ``command_timeout``."""
+        """The held command for the interval from ``t_ns`` [ns], or zeros when none is fresher
+        than ``command_timeout``; the watchdog's changes are logged."""
         with self._lock:
             held = self._held
-        if held is None or (t_ns - held[0]) > self.command_timeout * 1e9:
+        fresh = held is not None and (t_ns - held[0]) <= self.command_timeout * 1e9
+        event = self.health.on_interval(t_ns, fresh)
+        if event is WatchdogEvent.TRIPPED:
+            age = "none held" if held is None else f"newest {(t_ns - held[0]) / 1e6:.1f} ms old"
+            self.get_logger().warning(
+                f"watchdog: no command fresher than command_timeout "
+                f"({self.command_timeout * 1e3:g} ms) at t={t_ns} ns ({age}): zero torque "
+                f"(trip {self.health.trips})",
+                throttle_duration_sec=_WARN_PERIOD,
+            )
+        elif event is WatchdogEvent.RESTORED:
+            self.get_logger().info(
+                f"watchdog: fresh command at t={t_ns} ns: torque applied again",
+                throttle_duration_sec=_WARN_PERIOD,
+            )
+        if held is None or not fresh:
             return np.zeros(self.n_joints)
         return held[1]
 
@@ -357,7 +382,10 @@ class PlantNode(Node):
                 if delay > 0:
                     time.sleep(delay / 1e9)
                 epoch = self._follow_clock_step(epoch, mono0)
-                k_now = max(k + 1, (time.monotonic_ns() - mono0) // h)
+                late = time.monotonic_ns() - due
+                k_now = k + 1 + max(0, late) // h
+                if self.health.on_wake(late):
+                    self._report_overrun(late, k_now - k - 1)
                 if self.n_steps:
                     k_now = min(k_now, self.n_steps)
                 while k < k_now:
@@ -372,6 +400,20 @@ class PlantNode(Node):
         except Exception as exc:  # noqa: BLE001 - a dead loop must be reported, not silent
             self.get_logger().error(f"realtime loop stopped: {exc}")
             self.done = True
+
+    def _report_overrun(self, late_ns: int, missed: int) -> None:
+        """Warn of an overrun: always when it outlasted ``command_timeout`` (the arm ran under
+        zero torque for part of it: rare, and what a reader of the log must find), else at most
+        once every 5 s (a loaded host overruns by a period or two often: the line's counts say
+        how often)."""
+        message = (
+            f"overrun: the loop woke {late_ns / 1e6:.1f} ms late; {missed} periods integrated "
+            f"unpublished ({self.health.summary()})"
+        )
+        if late_ns > self.command_timeout * 1e9:
+            self.get_logger().warning(message)
+        else:
+            self.get_logger().warning(message, throttle_duration_sec=_OVERRUN_WARN_PERIOD)
 
     def _follow_clock_step(self, epoch: int, mono0: int) -> int:
         """The stamp epoch, moved by whole periods when the system clock was stepped.
@@ -406,6 +448,8 @@ class PlantNode(Node):
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+            if not self.done:
+                self.get_logger().info(f"realtime: {self.health.summary()}")
 
 
 def _spin(plant: PlantNode) -> None:

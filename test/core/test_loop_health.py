@@ -1,0 +1,66 @@
+"""LoopHealth: overrun and watchdog bookkeeping of the realtime plant loop."""
+
+from __future__ import annotations
+
+import pytest
+
+from tvsmc_ros.core.loop_health import LoopHealth, WatchdogEvent
+
+H = 1_000_000  # 1 ms period [ns]
+
+
+def test_on_time_and_sub_period_lateness_are_not_overruns() -> None:
+    health = LoopHealth(H)
+    assert health.on_wake(-5_000) == 0  # woke early (a sleep that returned before the deadline)
+    assert health.on_wake(0) == 0
+    assert health.on_wake(H - 1) == 0
+    assert (health.overruns, health.missed_periods, health.worst_late_ns) == (0, 0, 0)
+
+
+def test_overruns_count_whole_missed_periods_and_keep_the_worst() -> None:
+    health = LoopHealth(H)
+    assert health.on_wake(H) == 1
+    assert health.on_wake(330 * H + 400_000) == 330
+    assert health.on_wake(2 * H + 1) == 2
+    assert health.overruns == 3
+    assert health.missed_periods == 333
+    assert health.worst_late_ns == 330 * H + 400_000
+
+
+def test_no_trip_before_the_first_command() -> None:
+    health = LoopHealth(H)
+    for k in range(100):
+        assert health.on_interval(k * H, fresh=False) is None
+    assert (health.trips, health.unactuated_ns, health.tripped_at_ns) == (0, 0, None)
+
+
+def test_a_trip_is_reported_once_and_timed_until_a_fresh_command() -> None:
+    health = LoopHealth(H)
+    assert health.on_interval(0, fresh=True) is None
+    assert health.on_interval(H, fresh=False) is WatchdogEvent.TRIPPED
+    assert health.tripped_at_ns == H
+    for k in range(2, 50):
+        assert health.on_interval(k * H, fresh=False) is None
+    assert health.on_interval(50 * H, fresh=True) is WatchdogEvent.RESTORED
+    assert health.tripped_at_ns is None
+    assert health.on_interval(51 * H, fresh=False) is WatchdogEvent.TRIPPED
+    assert health.on_interval(52 * H, fresh=True) is WatchdogEvent.RESTORED
+    assert health.trips == 2
+    assert health.unactuated_ns == 50 * H  # 49 intervals in the first trip, 1 in the second
+
+
+def test_summary_names_both_counts() -> None:
+    health = LoopHealth(H)
+    health.on_wake(12 * H + 300_000)
+    health.on_interval(0, True)
+    health.on_interval(H, False)
+    assert health.summary() == (
+        "1 overruns (12 periods caught up, worst 12.3 ms late), "
+        "watchdog tripped 1 times (1 ms under zero torque)"
+    )
+
+
+@pytest.mark.parametrize("period_ns", [0, -H])
+def test_a_period_must_be_positive(period_ns: int) -> None:
+    with pytest.raises(ValueError, match="period_ns"):
+        LoopHealth(period_ns)

@@ -1,0 +1,104 @@
+"""Health of a fixed-period realtime loop: overruns and the actuator command watchdog.
+
+Pure bookkeeping (no ROS, no clock reads): the realtime plant feeds it what its loop saw and
+logs the events it returns (``tvsmc_ros.nodes.plant``).
+
+Overrun
+    The loop woke up so late that one or more whole periods passed without a sample being
+    published: it integrates them with the held command and publishes only the newest sample
+    (the physics follow the wall clock). Each such wake-up is one overrun; its size is how late
+    the loop woke past the deadline of the sample it should have published [ns].
+Watchdog trip
+    The arm is integrated without a fresh command: the newest held command is older than
+    ``command_timeout`` (or was dropped), so the torque is zero. Counted only once a first
+    command has been held: before it the controller has not started, which is not a fault.
+    The simulated arm falls under gravity while tripped; ``unactuated_ns`` sums that time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+__all__ = ["LoopHealth", "WatchdogEvent"]
+
+
+class WatchdogEvent(Enum):
+    """A change of the command watchdog's state."""
+
+    TRIPPED = "tripped"
+    """The torque has just become zero: no command fresher than ``command_timeout``."""
+    RESTORED = "restored"
+    """A fresh command is applied again after a trip."""
+
+
+@dataclass
+class LoopHealth:
+    """Counters of one realtime loop (period ``period_ns`` [ns]).
+
+    Attributes
+    ----------
+    overruns : int
+        Wake-ups that had to catch up at least one whole missed period.
+    missed_periods : int
+        Periods integrated without their own sample being published, over all overruns.
+    worst_late_ns : int
+        The latest wake-up past a sample's deadline, among overruns [ns].
+    trips : int
+        Times the watchdog went from fresh commands to zero torque.
+    unactuated_ns : int
+        Integrated time under zero torque after the first command, over all trips [ns].
+    tripped_at_ns : int or None
+        Stamp of the first interval of the current trip [ns], None when not tripped.
+    """
+
+    period_ns: int
+    overruns: int = 0
+    missed_periods: int = 0
+    worst_late_ns: int = 0
+    trips: int = 0
+    unactuated_ns: int = 0
+    tripped_at_ns: int | None = None
+    _commanded: bool = False
+
+    def __post_init__(self) -> None:
+        if self.period_ns <= 0:
+            raise ValueError(f"period_ns must be > 0, got {self.period_ns}")
+
+    def on_wake(self, late_ns: int) -> int:
+        """Record a wake-up ``late_ns`` [ns] past the deadline of the next sample.
+
+        Returns the number of whole periods missed (0: on time, nothing recorded).
+        """
+        missed = max(0, late_ns) // self.period_ns
+        if missed:
+            self.overruns += 1
+            self.missed_periods += missed
+            self.worst_late_ns = max(self.worst_late_ns, late_ns)
+        return missed
+
+    def on_interval(self, t_ns: int, fresh: bool) -> WatchdogEvent | None:
+        """Record that the interval starting at ``t_ns`` [ns] was integrated with a fresh
+        command (``fresh``) or with zero torque; returns the watchdog's change, if any."""
+        if fresh:
+            self._commanded = True
+            if self.tripped_at_ns is not None:
+                self.tripped_at_ns = None
+                return WatchdogEvent.RESTORED
+            return None
+        if not self._commanded:
+            return None  # before the first command: the controller has not started yet
+        self.unactuated_ns += self.period_ns
+        if self.tripped_at_ns is None:
+            self.tripped_at_ns = t_ns
+            self.trips += 1
+            return WatchdogEvent.TRIPPED
+        return None
+
+    def summary(self) -> str:
+        """One line for the log: overruns and watchdog trips so far."""
+        return (
+            f"{self.overruns} overruns ({self.missed_periods} periods caught up, worst "
+            f"{self.worst_late_ns / 1e6:.1f} ms late), watchdog tripped {self.trips} times "
+            f"({self.unactuated_ns / 1e6:.0f} ms under zero torque)"
+        )
