@@ -11,6 +11,10 @@ import textwrap
 import time
 
 import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from tvsmc_ros.nodes.process import EXECUTOR_SHUTDOWN_S, owned_executor, spin_loop
 
 STUCK = textwrap.dedent(
     """
@@ -72,3 +76,34 @@ def test_close_restores_the_previous_wakeup_fd() -> None:
     d.close()
     assert signal.set_wakeup_fd(before) == before
     assert not d.armed.is_set()
+
+
+class _RecordingExecutor(SingleThreadedExecutor):
+    """A real executor that notes its shutdown calls."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.shutdowns: list[float | None] = []
+
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        self.shutdowns.append(timeout_sec)
+        return super().shutdown(timeout_sec)
+
+
+def test_owned_executor_is_shut_down_before_the_node_is_destroyed(rclpy_context) -> None:
+    """D22: the executor is shut down when its block ends, also when the block raises, so
+    ``run_node`` destroys the node only after the executor let go of it."""
+    node = rclpy.create_node("test_owned_executor")
+    try:
+        executor = _RecordingExecutor()
+        with owned_executor(executor) as ex:
+            assert ex is executor
+            spin_loop(node, ex, done=lambda: True)
+            assert executor.shutdowns == []
+        assert executor.shutdowns == [EXECUTOR_SHUTDOWN_S]
+        failing = _RecordingExecutor()
+        with pytest.raises(ValueError, match="boom"), owned_executor(failing):
+            raise ValueError("boom")
+        assert failing.shutdowns == [EXECUTOR_SHUTDOWN_S]
+    finally:
+        node.destroy_node()

@@ -71,7 +71,7 @@ from tvsmc_ros.nodes.common import (
 )
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare, declare_realtime_priority, declare_time_mode
-from tvsmc_ros.nodes.process import run_node, spin_loop
+from tvsmc_ros.nodes.process import owned_executor, run_node, spin_loop
 from tvsmc_ros.nodes.realtime import (
     lower_timer_slack,
     request_realtime_priority,
@@ -455,16 +455,17 @@ class PlantNode(Node):
 def _spin(plant: PlantNode) -> None:
     """Run until the last step (``exit_on_done``) or a stop signal; after the last step, spin
     0.5 s more so that the reliable writers deliver the final samples."""
-    spin_loop(
-        plant,
-        make_executor(),
-        poll=plant.poll,
-        done=lambda: plant.done and plant.exit_on_done,
-        timeout=0.005,
-    )
-    if plant.done:
-        linger = time.monotonic() + 0.5
-        spin_loop(plant, make_executor(), done=lambda: time.monotonic() > linger)
+    with owned_executor(make_executor()) as executor:
+        spin_loop(
+            plant,
+            executor,
+            poll=plant.poll,
+            done=lambda: plant.done and plant.exit_on_done,
+            timeout=0.005,
+        )
+        if plant.done:
+            linger = time.monotonic() + 0.5
+            spin_loop(plant, executor, done=lambda: time.monotonic() > linger)
 
 
 def main(args: Sequence[str] | None = None) -> int:

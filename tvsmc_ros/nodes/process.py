@@ -15,7 +15,9 @@ normal stop, ``try_shutdown``), with the project's rules:
   so the deadline holds even when the main thread is stuck inside native code (middleware
   teardown) and no Python signal handler can run. ``tvsmc run`` and the tests wait longer than
   the deadline before they SIGKILL, so a hang leaves its stacks in the log instead of a bare
-  ``exit -9``.
+  ``exit -9``;
+* every executor is shut down (:func:`owned_executor`) before the node is destroyed, so no
+  middleware thread can still call into it while ``destroy_node()`` runs (RELIABILITY.md D22).
 
 Exit codes: 0 normal stop, 1 runtime failure or stop deadline missed, 2 cannot start.
 """
@@ -27,7 +29,8 @@ import signal
 import socket
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import TypeVar
 
 import rclpy
@@ -104,6 +107,25 @@ class StopDeadline:
         self._recv.close()
 
 
+EXECUTOR_SHUTDOWN_S = 1.0
+"""Longest wait for an executor's in-flight callbacks when it is shut down [s]."""
+
+
+@contextmanager
+def owned_executor(executor: Executor) -> Iterator[Executor]:
+    """``executor`` for a ``with`` block, shut down when the block ends (also on an error).
+
+    An executor left to the garbage collector is destroyed at an arbitrary moment, possibly
+    while the node's middleware entities are being torn down; the ``EventsExecutor`` has
+    callbacks registered with the middleware's own threads until then. Shutting it down
+    first makes the order deterministic: executor, then node (RELIABILITY.md D22).
+    """
+    try:
+        yield executor
+    finally:
+        executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
+
+
 def spin_loop(
     node: Node,
     executor: Executor,
@@ -175,7 +197,8 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
 def _default_spin(node: Node) -> None:
     from tvsmc_ros.nodes.common import make_executor
 
-    spin_loop(node, make_executor(), timeout=0.05)
+    with owned_executor(make_executor()) as executor:
+        spin_loop(node, executor, timeout=0.05)
 
 
 def run_node(

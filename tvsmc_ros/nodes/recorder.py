@@ -64,7 +64,7 @@ from tvsmc_ros.bag.schemas import SchemaError
 from tvsmc_ros.bag.writer import BagWriteError, BagWriter
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.nodes.common import make_executor
-from tvsmc_ros.nodes.process import STOP_DEADLINE_S, run_node, spin_loop
+from tvsmc_ros.nodes.process import STOP_DEADLINE_S, owned_executor, run_node, spin_loop
 
 #: ``executor`` parameter: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor
 #: (which also hands the recorder each message's source timestamp and sequence number).
@@ -311,8 +311,9 @@ def _spin(recorder: Recorder) -> None:
         if recorder.executor_kind == "events"
         else rclpy.executors.SingleThreadedExecutor()
     )
-    spin_loop(recorder, executor, timeout=0.1)
-    drained = recorder.drain(executor)
+    with owned_executor(executor):
+        spin_loop(recorder, executor, timeout=0.1)
+        drained = recorder.drain(executor)
     if drained:
         print(f"recorder: took {drained} messages already received after the stop", flush=True)
 
