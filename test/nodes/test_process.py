@@ -107,3 +107,65 @@ def test_owned_executor_is_shut_down_before_the_node_is_destroyed(rclpy_context)
         assert failing.shutdowns == [EXECUTOR_SHUTDOWN_S]
     finally:
         node.destroy_node()
+
+
+# A real rclpy node whose destroy_node() blocks in native code with the GIL held (the D22 hang,
+# stood in for by ctypes.PyDLL's sleep), run by run_node and stopped with SIGINT.
+HUNG_TEARDOWN = textwrap.dedent(
+    """
+    import ctypes, sys
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from tvsmc_ros.nodes import process
+
+    process.STOP_DEADLINE_S = {deadline}
+
+    class HangsInTeardown(Node):
+        def __init__(self):
+            super().__init__("hangs_in_teardown")
+            self.said = False
+
+        def poll(self):  # runs inside spin_loop: its SIGINT handler is installed
+            if not self.said:
+                self.said = True
+                print("ready", flush=True)
+
+        def close(self):
+            print("closed", flush=True)
+
+        def destroy_node(self):
+            ctypes.PyDLL("libc.so.6").sleep(60)
+
+    def spin(node):
+        process.spin_loop(node, SingleThreadedExecutor(), poll=node.poll, timeout=0.05)
+
+    sys.exit(process.run_node("hangs_in_teardown", HangsInTeardown, spin=spin))
+    """
+)
+
+
+def test_a_hung_middleware_teardown_ends_with_the_runs_own_code(ros_env) -> None:
+    """D22: once close() has returned, a teardown stuck in native code (GIL held) is ended at
+    the stop deadline with the run's exit code (0), after a dump that names where it hung."""
+    deadline = 2.0
+    code = HUNG_TEARDOWN.format(deadline=deadline)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ros_env,
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "ready", proc.stderr.read() if proc.stderr else ""
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=30.0)
+    finally:
+        proc.kill()
+    elapsed = time.monotonic() - t0
+    assert proc.returncode == 0, err
+    assert "closed" in out
+    assert 0.9 <= elapsed < 10.0, elapsed
+    assert "Timeout" in err and "destroy_node" in err, err  # the dump says where

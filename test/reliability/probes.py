@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from tvsmc_ros.hang_report import HANG_REPORT_S, native_stacks
+
 REPO = Path(__file__).resolve().parents[2]
 CLI = [sys.executable, "-m", "tvsmc_ros.tools.cli"]
 H_NS = 1_000_000
@@ -480,7 +482,13 @@ def stop_proc(proc: subprocess.Popen[Any], sig: int = signal.SIGINT, timeout: fl
     if proc.poll() is None:
         proc.send_signal(sig)
     try:
-        return proc.wait(timeout=timeout)
+        return proc.wait(timeout=min(HANG_REPORT_S, timeout / 2))
+    except subprocess.TimeoutExpired:
+        # still running: its native stacks go to the test's output (D22), then more time for
+        # its own stop deadline (Python stacks in its log)
+        print(native_stacks(proc.pid), flush=True)
+    try:
+        return proc.wait(timeout=max(3.0, timeout - min(HANG_REPORT_S, timeout / 2)))
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()

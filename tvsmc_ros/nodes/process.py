@@ -17,9 +17,17 @@ normal stop, ``try_shutdown``), with the project's rules:
   the deadline before they SIGKILL, so a hang leaves its stacks in the log instead of a bare
   ``exit -9``;
 * every executor is shut down (:func:`owned_executor`) before the node is destroyed, so no
-  middleware thread can still call into it while ``destroy_node()`` runs (RELIABILITY.md D22).
+  middleware thread can still call into it while ``destroy_node()`` runs (RELIABILITY.md D22);
+* **middleware teardown bound**: once ``close()`` has returned, the node's own work is done and
+  only rclpy/rmw's teardown (``destroy_node()``, ``try_shutdown()``, interpreter exit) is left.
+  That teardown was seen to hang inside native code (D22), where faulthandler can only exit 1.
+  :func:`bound_middleware_teardown` arms a native exit timer
+  (:mod:`tvsmc_ros.nodes.exit_timer`) that ends the process with the run's own exit code
+  when the stop deadline runs out (at least :data:`TEARDOWN_MIN_S` after ``close()``), after
+  a dump of the Python stacks at :data:`TEARDOWN_DUMP_S` (the log says where it hung).
 
-Exit codes: 0 normal stop, 1 runtime failure or stop deadline missed, 2 cannot start.
+Exit codes: 0 normal stop (also when only the middleware's teardown hung and was cut short), 1
+runtime failure or stop deadline missed before ``close()`` returned, 2 cannot start.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ import signal
 import socket
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import TypeVar
@@ -41,11 +50,15 @@ from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 
 from tvsmc_ros.core.config import ConfigError
+from tvsmc_ros.nodes.exit_timer import ExitTimer, arm_exit_timer
 
 __all__ = [
     "STARTUP_ERRORS",
     "STOP_DEADLINE_S",
     "StopDeadline",
+    "TEARDOWN_DUMP_S",
+    "TEARDOWN_MIN_S",
+    "bound_middleware_teardown",
     "params_file_problem",
     "run_node",
     "spin_loop",
@@ -55,6 +68,12 @@ __all__ = [
 #: Seconds from the first SIGINT/SIGTERM to a forced exit with stack dump (code 1). A clean
 #: stop takes well under 1 s; callers that SIGKILL wait longer (Graph.stop: 10 s or more).
 STOP_DEADLINE_S = 8.0
+
+#: Middleware teardown (after ``close()``): Python stacks to the log after this many seconds.
+TEARDOWN_DUMP_S = 3.0
+
+#: Middleware teardown: the least time it is given before the exit timer ends the process [s].
+TEARDOWN_MIN_S = 1.0
 
 #: Errors that mean "this node cannot start with these parameters": reported in one line.
 STARTUP_ERRORS: tuple[type[BaseException], ...] = (
@@ -74,8 +93,9 @@ class StopDeadline:
     thread is blocked in native code). Install from the main thread; ``close()`` restores the
     previous wakeup fd (the deadline, once armed, stays armed until the process exits)."""
 
-    def __init__(self, deadline_s: float = STOP_DEADLINE_S) -> None:
-        self.deadline_s = deadline_s
+    def __init__(self, deadline_s: float | None = None) -> None:
+        self.deadline_s = STOP_DEADLINE_S if deadline_s is None else deadline_s
+        self._armed_at = 0.0
         self._recv, self._send = socket.socketpair()
         self._send.setblocking(False)
         self._old_fd = signal.set_wakeup_fd(self._send.fileno(), warn_on_full_buffer=False)
@@ -98,13 +118,41 @@ class StopDeadline:
     def arm(self) -> None:
         """Start the countdown now (idempotent)."""
         if not self.armed.is_set():
+            self._armed_at = time.monotonic()
             self.armed.set()
             faulthandler.dump_traceback_later(self.deadline_s, exit=True, file=sys.stderr)
+
+    def remaining(self) -> float:
+        """Seconds left before the deadline ends the process (the whole deadline if unarmed)."""
+        if not self.armed.is_set():
+            return self.deadline_s
+        return self.deadline_s - (time.monotonic() - self._armed_at)
 
     def close(self) -> None:
         signal.set_wakeup_fd(self._old_fd)
         self._send.close()  # wakes the watcher with EOF (or an error): it returns
         self._recv.close()
+
+
+def bound_middleware_teardown(deadline: StopDeadline, code: int) -> ExitTimer | None:
+    """Bound what is left once the node's own work is done (``close()`` returned): rclpy's and
+    the middleware's teardown. The process ends with ``code`` when the stop deadline runs out
+    (at least :data:`TEARDOWN_MIN_S` [s] from now), after a dump of its Python stacks at
+    :data:`TEARDOWN_DUMP_S` (or half that time), whatever its threads are doing then.
+
+    Returns the armed timer, or None where the platform has none; the stop deadline then stays
+    as it was (exit 1 with the stacks).
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()  # the timer's _exit flushes nothing
+    exit_after = max(TEARDOWN_MIN_S, deadline.remaining())
+    timer = arm_exit_timer(exit_after, code)
+    if timer is not None:
+        # replaces the deadline's pending exit-1 dump: a dump only, the timer ends the process
+        faulthandler.dump_traceback_later(
+            min(TEARDOWN_DUMP_S, exit_after / 2), exit=False, file=sys.stderr
+        )
+    return timer
 
 
 EXECUTOR_SHUTDOWN_S = 1.0
@@ -242,6 +290,8 @@ def run_node(
                 close: Callable[[], None] | None = getattr(node, "close", None)
                 if callable(close):
                     close()
+                # the node's work is done; an exception in flight will exit 1
+                bound_middleware_teardown(deadline, 1 if sys.exc_info()[0] is not None else code)
                 node.destroy_node()
             rclpy.try_shutdown()
         finally:

@@ -286,6 +286,14 @@ def _run_graph(
         monitor.close()
         codes = graph.stop(grace=15.0)
     bad = {n: c for n, c in codes.items() if c not in (0, None)}
+    for name in (n for n, c in codes.items() if c == 0):
+        if "Timeout (" in graph.log(name):  # tvsmc_ros.nodes.process.bound_middleware_teardown
+            print(
+                f"tvsmc run: warning: {name}: the middleware's teardown hung after the node's "
+                "work was done and was ended at the stop deadline (RELIABILITY.md D22); where "
+                f"it hung is in {graph.log_dir / f'{name}.log'}",
+                file=sys.stderr,
+            )
     if failure is not None:
         raise RunError(failure)
     if bad:
