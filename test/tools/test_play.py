@@ -15,6 +15,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from tvsmc_ros.bag.metadata import OfferedQos
 from tvsmc_ros.bag.writer import BagWriter
+from tvsmc_ros.hang_report import native_stacks
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 JS, FA = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
@@ -113,7 +114,14 @@ def play(env, *args: str, timeout: float = 60) -> subprocess.CompletedProcess[st
 
 
 def received(sub: subprocess.Popen[str], out: Path) -> list[tuple[str, bytes, int]]:
-    _, err = sub.communicate(timeout=60)
+    try:
+        _, err = sub.communicate(timeout=40)
+    except subprocess.TimeoutExpired:
+        # D11: still running 8 s after its loop's end: its native stacks (a busy loop below
+        # Python was seen) before its own 50 s dump of the Python stacks ends it
+        stacks = native_stacks(sub.pid)
+        _, err = sub.communicate(timeout=30)
+        err = stacks + err
     assert sub.returncode == 0, err
     return [(t, bytes.fromhex(h), ns) for t, h, ns in json.loads(out.read_text())]
 
