@@ -16,6 +16,7 @@ EXTRAS = {
         "ros-jazzy-trajectory-msgs>=5.3",
         "ros-jazzy-rosgraph-msgs>=2.0",
         "ros-jazzy-std-srvs>=5.3",
+        "ros-jazzy-diagnostic-msgs>=5.3",
         "ros-jazzy-builtin-interfaces>=2.0",
         "ros-jazzy-rcl-interfaces>=2.0",
         "ros-jazzy-ament-index-python>=1.8",

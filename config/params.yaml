@@ -23,6 +23,7 @@ plant:
     command_timeout: 0.05        # realtime: zero torque when the held command is older [s]
     resend_timeout: 0.5          # lockstep: re-send an unanswered sample after [wall s]
     realtime_priority: 0         # realtime: SCHED_FIFO priority of the loop thread (0: off)
+    diagnostics_period: 1.0      # realtime: loop health on /diagnostics every [wall s]
 
 trajectory:
   ros__parameters:

@@ -14,7 +14,7 @@ import sys
 
 MODULES = [
     "rclpy", "rclpy.node", "sensor_msgs.msg", "std_msgs.msg", "trajectory_msgs.msg",
-    "rosgraph_msgs.msg", "std_srvs.srv", "builtin_interfaces.msg", "rcl_interfaces.msg",
+    "rosgraph_msgs.msg", "std_srvs.srv", "diagnostic_msgs.msg", "builtin_interfaces.msg", "rcl_interfaces.msg",
     "ament_index_python", "numpy", "scipy", "mcap", "zstandard", "yaml", "matplotlib", "rich",
     "pytest", "rosbags", "mcap_ros2", "hypothesis", "dask", "distributed", "colcon_core", "colcon_ros",
     "colcon_python_setup_py",
@@ -31,7 +31,8 @@ if not missing:
 
     try:
         rmw = rclpy.get_rmw_implementation_identifier()
-        for pkg in ("rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs"):
+        for pkg in ("rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs",
+                    "diagnostic_msgs"):
             get_package_share_directory(pkg)
     except Exception as exc:  # noqa: BLE001
         missing.append(f"  ROS runtime: {type(exc).__name__}: {exc}")

@@ -212,7 +212,8 @@ def write_rosbags_bag(path: Path, msgs, *, compressed: bool = True) -> Path:
     for topic, typ, log, msg in msgs:
         if topic not in conns:
             conns[topic] = w.add_connection(topic, typ, typestore=TS)
-        w.write(conns[topic], log, TS.serialize_cdr(msg, typ))
+        data = msg if isinstance(msg, bytes) else TS.serialize_cdr(msg, typ)  # bytes: as given
+        w.write(conns[topic], log, data)
     w.close()
     return path
 

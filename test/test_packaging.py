@@ -19,8 +19,8 @@ CORE = REPO / "tvsmc_ros" / "core"
 
 EXEC_DEPENDS = {
     "rclpy", "sensor_msgs", "std_msgs", "trajectory_msgs", "rosgraph_msgs", "std_srvs",
-    "builtin_interfaces", "rcl_interfaces", "ament_index_python", "python3-numpy",
-    "python3-yaml", "python3-matplotlib", "python3-zstandard",
+    "diagnostic_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python",
+    "python3-numpy", "python3-yaml", "python3-matplotlib", "python3-zstandard",
 }
 CONSOLE_SCRIPTS = {
     "tvsmc": "tvsmc_ros.tools.cli:main",
@@ -33,21 +33,23 @@ EXTRAS = {
     "pypi": {
         "ros-jazzy-rclpy", "ros-jazzy-sensor-msgs", "ros-jazzy-std-msgs",
         "ros-jazzy-trajectory-msgs", "ros-jazzy-rosgraph-msgs", "ros-jazzy-std-srvs",
+        "ros-jazzy-diagnostic-msgs",
         "ros-jazzy-builtin-interfaces", "ros-jazzy-rcl-interfaces", "ros-jazzy-ament-index-python",
         "numpy", "mcap", "zstandard", "pyyaml", "matplotlib", "rich",
     },
     "fast": {"numba"},
     "sweep": {"dask"},
     "test": {
-        "pytest", "scipy", "rosbags", "mcap-ros2-support", "hypothesis", "ruff", "colcon-core",
+        "pytest", "scipy", "rosbags", "mcap-ros2-support", "hypothesis", "py-spy", "ruff",
+        "colcon-core",
         "colcon-ros", "colcon-python-setup-py",
     },
 }
 # Top-level modules that mean "this file needs a ROS install": rclpy and the ROS interfaces.
 ROS_MODULES = {
     "rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs",
-    "trajectory_msgs", "rosgraph_msgs", "std_srvs", "ament_index_python", "rosidl_runtime_py",
-    "rosidl_parser", "rosbag2_py", "launch", "launch_ros", "message_filters",
+    "trajectory_msgs", "rosgraph_msgs", "std_srvs", "diagnostic_msgs", "ament_index_python",
+    "rosidl_runtime_py", "rosidl_parser", "rosbag2_py", "launch", "launch_ros", "message_filters",
 }
 
 

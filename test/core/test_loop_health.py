@@ -64,3 +64,37 @@ def test_summary_names_both_counts() -> None:
 def test_a_period_must_be_positive(period_ns: int) -> None:
     with pytest.raises(ValueError, match="period_ns"):
         LoopHealth(period_ns)
+
+
+def test_no_overrun_is_lost_between_windows_read_from_another_thread() -> None:
+    """The loop's thread records while another takes windows: the windows add up."""
+    import sys
+    import threading
+
+    health = LoopHealth(H)
+    windows: list[tuple[int, int, int, int]] = []
+    done = threading.Event()
+
+    def reporter() -> None:
+        while not done.is_set():
+            windows.append(health.take_window())
+
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as CPython can: the race shows
+    try:
+        thread = threading.Thread(target=reporter)
+        thread.start()
+        for k in range(20_000):
+            health.on_wake(2 * H if k % 3 == 0 else 0)
+            health.on_interval(k * H, fresh=True)
+        done.set()
+        thread.join()
+    finally:
+        sys.setswitchinterval(switch)
+    windows.append(health.take_window())
+    assert sum(w[1] for w in windows) == health.missed_periods == 2 * 6667
+    assert sum(w[0] for w in windows) == health.intervals == 20_000
+    # a window that holds missed periods holds their lateness too (the race a lock prevents)
+    assert all(w[2] == 2 * H for w in windows if w[1] > 0)
+    assert all(w[2] == 0 for w in windows if w[1] == 0)
+    assert max(w[2] for w in windows) == 2 * H

@@ -9,8 +9,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 
 from tvsmc_ros.graph import Graph, realtime_overrides
+from tvsmc_ros.nodes.loop_diagnostics import STATUS_NAME, Status, decode_diagnostic_array
 
 from .ros_probe import Probe, logs, start_graph
 
@@ -41,13 +43,22 @@ def _every(period_s: float, count: Callable[[], int]) -> Callable[[], int]:
     return throttled
 
 
-def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], str | None]:
+def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], list[Status], str | None]:
     """One graph: track past tf, take the reference away, hold. Returns the diagnostics rows
-    in stamp order and the plant's watchdog trip, if it reported one before the last sample
-    judged (the trial is then void: its tracking is not the controller's)."""
+    in stamp order, the plant's /diagnostics statuses, and the plant's watchdog trip, if it
+    reported one before the last sample judged (the trial is then void: its tracking is not
+    the controller's)."""
     overrides = realtime_overrides(plant={"duration": 0.0}, controller={"reference_timeout": 0.3})
     g = start_graph(tmp, ros_env, overrides)
     probe = Probe("test_probe_rt", states=False)
+    loop: list[Status] = []
+    probe.node.create_subscription(
+        DiagnosticArray,
+        "/diagnostics",
+        lambda data: loop.extend(decode_diagnostic_array(data)[1]),
+        10,
+        raw=True,
+    )
 
     def past_tf(hold: float) -> int:
         return sum(
@@ -60,6 +71,7 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], str | None]:
     held = _every(0.05, lambda: past_tf(1.0))
     tripped = _every(0.05, lambda: _trip(g) is not None)
     trip = None
+    judged = 0
     try:
         assert probe.spin_until(lambda: len(probe.data.diags) > 0, timeout=30.0), logs(g)
         # Let it track well past tf (a sample count, not a wall time: a loaded machine delivers
@@ -72,6 +84,7 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], str | None]:
             # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms
             # it again): wait for samples of the hold past its own tf.
             ok = probe.spin_until(lambda: tripped() or held() >= HELD_AFTER_TF, timeout=30.0)
+            judged = len(loop)  # statuses out before the log was read: none after a trip below
             trip = _trip(g)
             assert ok or trip, (
                 f"{held()} safe-hold samples past tf after the reference stopped\n" + logs(g)
@@ -85,14 +98,14 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], str | None]:
     # (realtime stamps: the plant aligns its start to a multiple of h).
     assert all(np.isfinite(r["tau_cmd"]).all() for r in rows)
     assert all(t % 1_000_000 == 0 for t in probe.data.diags)
-    return rows, trip
+    return rows, loop[:judged], trip
 
 
 def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_env, tmp_path):
     voided: list[str] = []
     for n in range(TRIALS):
         (tmp_path / f"trial{n}").mkdir()
-        rows, trip = _trial(tmp_path / f"trial{n}", ros_env)
+        rows, loop, trip = _trial(tmp_path / f"trial{n}", ros_env)
         if trip is None:
             break
         voided.append(trip)
@@ -111,3 +124,8 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     settled = [np.max(np.abs(r["e1"])) for r in held if r["t_manoeuvre"][0] > r["tf"][0]]
     assert len(settled) >= HELD_AFTER_TF
     assert max(settled) < 1e-2, f"|e1| of the hold after its tf reaches {max(settled)}"
+    # The plant's /diagnostics (one status a second): its loop, and no watchdog trip, as its log
+    assert loop, "no /diagnostics from the realtime plant"
+    assert all(st.name == STATUS_NAME for st in loop)
+    assert int(loop[-1].value("periods") or 0) > 1000
+    assert [st.value("watchdog_trips") for st in loop] == ["0"] * len(loop), loop

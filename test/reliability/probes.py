@@ -280,6 +280,7 @@ class Seen:
     commands: list[tuple[int | None, np.ndarray]] = field(default_factory=list)
     diags: list[tuple[int, dict[str, np.ndarray]]] = field(default_factory=list)
     states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+    loop: list[Any] = field(default_factory=list)  # the plant's /diagnostics statuses
 
     def command_at(self, t_ns: int) -> np.ndarray | None:
         for t, tau in self.commands:
@@ -327,6 +328,16 @@ class Injector:
             )
         if states:
             self.node.create_subscription(JointState, "/joint_states", self._on_state, STREAM_QOS)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_loop_health, 10, raw=True
+        )
+
+    def _on_loop_health(self, data: bytes) -> None:
+        from tvsmc_ros.nodes.loop_diagnostics import decode_diagnostic_array
+
+        self.seen.loop.extend(decode_diagnostic_array(data)[1])
 
     def _on_cmd(self, msg: Any) -> None:
         from tvsmc_ros.nodes.messages import command_stamp

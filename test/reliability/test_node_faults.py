@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 import signal
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,6 +123,11 @@ class TestRealtime:
         pattern = r"(no|stale|missing) (fresh )?(joint state|/joint_states)"
         log_before = len(rt.log("controller"))
         plant_before = len(rt.log("plant"))
+        # /diagnostics is volatile (as the ROS standard has it): a report published before
+        # this probe's reader matched the plant's writer is not delivered, so wait for one
+        ok = rt.inj.spin_until(lambda: len(rt.inj.seen.loop) > 0, 10.0)
+        assert ok, "no /diagnostics from the realtime plant\n" + rt.log("plant")[-2000:]
+        loop_before = len(rt.inj.seen.loop)
         t_gap = rt.latest_state()
         rt.procs["plant"].send_signal(signal.SIGSTOP)
         try:
@@ -148,6 +154,45 @@ class TestRealtime:
         ]
         assert late and max(late) >= 550.0, f"no overrun of the 0.6 s stop reported\n{plant_log}"
         assert "watchdog: no command fresher than command_timeout" in plant_log, plant_log
+        # ... and /diagnostics (diagnostic_msgs) says so: a window with the overrun, and one
+        # of level ERROR with the trip (the same or the next: the report may be taken while
+        # the loop is still catching up, after the overrun and before the trip)
+        from tvsmc_ros.nodes.loop_diagnostics import ERROR
+
+        def after_stop() -> list:
+            return rt.inj.seen.loop[loop_before:]
+
+        def overrun_at() -> int | None:
+            return next(
+                (
+                    i
+                    for i, st in enumerate(after_stop())
+                    if float(st.value("window_worst_late_ms") or 0) >= 550.0
+                    and int(st.value("window_missed_periods") or 0) >= 500
+                ),
+                None,
+            )
+
+        def tripped_at() -> int | None:
+            return next(
+                (
+                    i
+                    for i, st in enumerate(after_stop())
+                    if st.level == ERROR and int(st.value("window_watchdog_trips") or 0) >= 1
+                ),
+                None,
+            )
+
+        ok = rt.inj.spin_until(lambda: None not in (overrun_at(), tripped_at()), 5.0)
+        keys = (
+            "window_s",
+            "window_missed_periods",
+            "window_worst_late_ms",
+            "window_watchdog_trips",
+        )
+        windows = [(st.level, *(st.value(k) for k in keys)) for st in after_stop()]
+        assert ok, (windows, rt.log("plant")[plant_before:][-3000:])
+        assert tripped_at() in (overrun_at(), overrun_at() + 1), windows  # type: ignore[operator]
 
     def test_rt_stale_reference_holds_then_rearms(self, rt: Run) -> None:
         """/reference silent longer than reference_timeout: safe hold (safe_hold = 1, counted,
@@ -186,8 +231,11 @@ class TestRealtime:
     def test_rt_controller_sigkill_plant_zero_torque_then_restart_rearms(self, rt: Run) -> None:
         plant_before = len(rt.log("plant"))
         rt.procs["controller"].send_signal(signal.SIGKILL)
+        # Realtime stamps are system time: no command can answer a sample stamped after this
+        # instant. (The newest state the probe has received may lag it by whatever waited in
+        # its queue since it last spun, which made the bound below too early: seen once.)
+        t_kill = time.time_ns()
         rt.procs["controller"].wait(timeout=10)
-        t_kill = rt.latest_state()
         limit = t_kill + int((COMMAND_TIMEOUT + 0.02) * 1e9)
 
         def late() -> list[np.ndarray]:

@@ -20,7 +20,9 @@ from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 
+from tvsmc_ros.analysis.loop_health import LoopHealthSummary, read_loop_health
 from tvsmc_ros.analysis.series import Series, TopicNames, load_series
+from tvsmc_ros.bag.reader import open_bag
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 
 __all__ = ["BagReport", "analyze_bag", "missing_samples", "render_table", "reports_to_json"]
@@ -58,6 +60,9 @@ class BagReport:
         recording, which the integrals bridge with one long step.
     largest_gap_s : float
         Longest step between two consecutive samples [s].
+    plant_loop : LoopHealthSummary or None
+        The realtime plant's loop health from the bag's ``/diagnostics``
+        (:mod:`tvsmc_ros.analysis.loop_health`); None without such reports (lockstep).
     """
 
     label: str
@@ -68,6 +73,7 @@ class BagReport:
     dropped: int
     missing: int = 0
     largest_gap_s: float = 0.0
+    plant_loop: LoopHealthSummary | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary."""
@@ -83,6 +89,7 @@ class BagReport:
             "dropped_samples": self.dropped,
             "missing_samples": self.missing,
             "largest_gap_s": self.largest_gap_s,
+            "plant_loop": None if self.plant_loop is None else self.plant_loop.to_dict(),
             "metrics": self.metrics.to_dict(),
             "estimates": {
                 k: [float(x) if math.isfinite(x) else None for x in v]
@@ -166,7 +173,9 @@ def analyze_bag(
     name = label or s.controller or Path(str(path)).name
     wm = (m.window[0] - t0, m.window[1] - t0)
     missing, gap = missing_samples(s.t_ns)
-    return BagReport(name, s, m, wm, s.estimates(), int((~ok).sum()), missing, gap)
+    with open_bag(path) as bag:
+        loop = read_loop_health(bag)
+    return BagReport(name, s, m, wm, s.estimates(), int((~ok).sum()), missing, gap, loop)
 
 
 def reports_to_json(reports: Sequence[BagReport]) -> dict[str, Any]:
@@ -202,6 +211,18 @@ def _metric_rows(r: BagReport) -> list[tuple[str, str, list[float]]]:
     for k, v in r.estimates.items():
         rows.append((f"final {k}", "", list(v)))
     return rows
+
+
+def _loop_line(label: str, h: LoopHealthSummary) -> str:
+    """One line on the realtime plant's loop health (yellow when a window was not OK)."""
+    t = h.totals
+    text = (
+        f"{label}: plant loop {t['periods']:.0f} periods, {100 * h.missed_fraction:.2f} % "
+        f"missed ({t['overruns']:.0f} overruns, worst {t['worst_late_ms']:.1f} ms late), "
+        f"watchdog tripped {t['watchdog_trips']:.0f} times ({t['unactuated_ms']:.0f} ms under "
+        f"zero torque); {h.reports} reports: {h.ok} OK, {h.warn} WARN, {h.error} ERROR"
+    )
+    return f"[yellow]{text}[/]" if h.warn or h.error else text
 
 
 def render_table(reports: Sequence[BagReport], console: Console | None = None) -> None:
@@ -251,4 +272,6 @@ def render_table(reports: Sequence[BagReport], console: Console | None = None) -
                 else ""
             )
         )
+        if r.plant_loop is not None:
+            out.print(_loop_line(r.label, r.plant_loop))
     out.print(ISV_NOTE)

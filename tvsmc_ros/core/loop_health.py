@@ -17,7 +17,8 @@ Watchdog trip
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from enum import Enum
 
 __all__ = ["LoopHealth", "WatchdogEvent"]
@@ -50,6 +51,12 @@ class LoopHealth:
         Integrated time under zero torque after the first command, over all trips [ns].
     tripped_at_ns : int or None
         Stamp of the first interval of the current trip [ns], None when not tripped.
+    intervals : int
+        Control periods integrated so far (published or caught up).
+    window_worst_late_ns : int
+        The latest overrun wake-up since :meth:`take_window` was last called [ns].
+    window_trips : int
+        Watchdog trips since :meth:`take_window` was last called.
     """
 
     period_ns: int
@@ -59,7 +66,13 @@ class LoopHealth:
     trips: int = 0
     unactuated_ns: int = 0
     tripped_at_ns: int | None = None
+    intervals: int = 0
+    window_worst_late_ns: int = 0
+    window_trips: int = 0
     _commanded: bool = False
+    _window_start: tuple[int, int] = (0, 0)  # (intervals, missed_periods) at the window start
+    # the window figures are updated by the loop's thread and read and reset by another one
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.period_ns <= 0:
@@ -72,14 +85,17 @@ class LoopHealth:
         """
         missed = max(0, late_ns) // self.period_ns
         if missed:
-            self.overruns += 1
-            self.missed_periods += missed
-            self.worst_late_ns = max(self.worst_late_ns, late_ns)
+            with self._lock:  # taken on overruns only: never on an on-time period
+                self.overruns += 1
+                self.missed_periods += missed
+                self.worst_late_ns = max(self.worst_late_ns, late_ns)
+                self.window_worst_late_ns = max(self.window_worst_late_ns, late_ns)
         return missed
 
     def on_interval(self, t_ns: int, fresh: bool) -> WatchdogEvent | None:
         """Record that the interval starting at ``t_ns`` [ns] was integrated with a fresh
         command (``fresh``) or with zero torque; returns the watchdog's change, if any."""
+        self.intervals += 1
         if fresh:
             self._commanded = True
             if self.tripped_at_ns is not None:
@@ -90,10 +106,29 @@ class LoopHealth:
             return None  # before the first command: the controller has not started yet
         self.unactuated_ns += self.period_ns
         if self.tripped_at_ns is None:
-            self.tripped_at_ns = t_ns
-            self.trips += 1
+            with self._lock:
+                self.tripped_at_ns = t_ns
+                self.trips += 1
+                self.window_trips += 1
             return WatchdogEvent.TRIPPED
         return None
+
+    def take_window(self) -> tuple[int, int, int, int]:
+        """(periods integrated, periods missed, worst overrun [ns], watchdog trips) since the
+        previous call (or the start), and start a new window.
+
+        Called from another thread than the loop's: the overrun and trip figures are read and
+        reset under the lock their updates take, so none is lost between two windows (an
+        on-time period counted while this runs falls in the next window).
+        """
+        with self._lock:
+            intervals, missed = self.intervals, self.missed_periods
+            worst, trips = self.window_worst_late_ns, self.window_trips
+            self.window_worst_late_ns = 0
+            self.window_trips = 0
+            start = self._window_start
+            self._window_start = (intervals, missed)
+        return intervals - start[0], missed - start[1], worst, trips
 
     def summary(self) -> str:
         """One line for the log: overruns and watchdog trips so far."""

@@ -31,7 +31,9 @@ realtime
     trip* (the arm integrated under zero torque after a first command; warning when it trips,
     info when a fresh command is applied again); a summary of both is logged when the node
     closes. A trip longer than a few tens of ms lets the simulated arm fall (RELIABILITY.md
-    D21).
+    D21). Every ``diagnostics_period`` wall seconds the same figures go out on
+    ``/diagnostics`` as a ``diagnostic_msgs/DiagnosticArray`` (level OK / WARN / ERROR of the
+    window: :mod:`tvsmc_ros.nodes.loop_diagnostics`), so a realtime bag records them.
 
 With ``wait_for_start`` the plant also waits for a call of its ``~/start`` service
 (std_srvs/Trigger) before step 0 (``tvsmc run`` starts it once the recorder is subscribed).
@@ -48,6 +50,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.time import Time as RosTime
@@ -69,6 +72,7 @@ from tvsmc_ros.nodes.common import (
     STREAM_QOS,
     make_executor,
 )
+from tvsmc_ros.nodes.loop_diagnostics import encode_diagnostic_array, loop_status
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare, declare_realtime_priority, declare_time_mode
 from tvsmc_ros.nodes.process import owned_executor, run_node, spin_loop
@@ -125,6 +129,11 @@ class PlantNode(Node):
         self._start_requested = False
         self._published_ns = -1  # realtime: stamp of the newest published sample [ns]
         self.health = LoopHealth(self.period_ns)  # realtime: overruns and watchdog trips
+        self._diag_pub = None
+        self._diag_at = 0.0
+        if not self.lockstep:
+            self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+            self.create_timer(self.diagnostics_period, self._publish_diagnostics)
         self.create_service(Trigger, "~/start", self._on_start)
         self._warm_up()
         self.get_logger().info(
@@ -173,6 +182,15 @@ class PlantNode(Node):
             )
         )
         self.realtime_priority = declare_realtime_priority(self, "the loop thread")
+        self.diagnostics_period = positive(
+            "diagnostics_period",
+            declare(
+                self,
+                "diagnostics_period",
+                1.0,
+                "realtime: loop health on /diagnostics every this many wall seconds [s]",
+            ),
+        )
         self.resend_timeout = positive(
             "resend_timeout",
             declare(
@@ -332,6 +350,7 @@ class PlantNode(Node):
     # --- realtime ----------------------------------------------------------------------------
 
     def _start_realtime(self) -> None:
+        self._diag_at = time.monotonic()  # the first /diagnostics window starts here
         shorten_gil_switch_interval()  # the loop thread gets the GIL from the executor fast
         self._thread = threading.Thread(target=self._realtime_loop, name="plant_rt", daemon=True)
         self._thread.start()
@@ -400,6 +419,16 @@ class PlantNode(Node):
         except Exception as exc:  # noqa: BLE001 - a dead loop must be reported, not silent
             self.get_logger().error(f"realtime loop stopped: {exc}")
             self.done = True
+
+    def _publish_diagnostics(self) -> None:
+        """One /diagnostics report of the loop's health since the previous one (realtime)."""
+        if self._diag_pub is None or not self.started:
+            return
+        now = time.monotonic()
+        window = now - self._diag_at
+        self._diag_at = now
+        status = loop_status(self.health, window)
+        self._diag_pub.publish(encode_diagnostic_array(time.time_ns(), [status]))
 
     def _report_overrun(self, late_ns: int, missed: int) -> None:
         """Warn of an overrun: always when it outlasted ``command_timeout`` (the arm ran under

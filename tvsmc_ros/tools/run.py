@@ -41,12 +41,14 @@ EXPERIMENT_TOPICS = (
     "/reference",
     "/effort_controller/commands",
     "/tvsmc/diagnostics",
+    "/diagnostics",  # realtime: the plant's loop health (diagnostic_msgs/DiagnosticArray)
 )
 
 
 def experiment_topics(realtime: bool) -> tuple[str, ...]:
     """The topics recorded in this time mode."""
-    return tuple(t for t in EXPERIMENT_TOPICS if not (realtime and t == "/clock"))
+    absent = "/clock" if realtime else "/diagnostics"  # lockstep: no overruns to report
+    return tuple(t for t in EXPERIMENT_TOPICS if t != absent)
 
 
 START_ORDER = ("recorder", "trajectory", "controller", "plant")
