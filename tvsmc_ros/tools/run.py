@@ -288,12 +288,15 @@ def _run_graph(
         monitor.close()
         codes = graph.stop(grace=15.0)
     bad = {n: c for n, c in codes.items() if c not in (0, None)}
+    from tvsmc_ros.nodes.process import TEARDOWN_DUMP_S
+
     for name in (n for n, c in codes.items() if c == 0):
         if "Timeout (" in graph.log(name):  # tvsmc_ros.nodes.process.bound_middleware_teardown
             print(
-                f"tvsmc run: warning: {name}: the middleware's teardown hung after the node's "
-                "work was done and was ended at the stop deadline (RELIABILITY.md D22); where "
-                f"it hung is in {graph.log_dir / f'{name}.log'}",
+                f"tvsmc run: warning: {name}: the middleware's teardown took more than "
+                f"{TEARDOWN_DUMP_S:g} s after the node's work was done (a hang is ended at the "
+                "stop deadline with the run's exit code: RELIABILITY.md D22); its stacks are "
+                f"in {graph.log_dir / f'{name}.log'}",
                 file=sys.stderr,
             )
     if failure is not None:
