@@ -25,7 +25,7 @@ from typing import IO, Any
 
 import yaml
 
-from tvsmc_ros.hang_report import HANG_REPORT_S, native_stacks
+from tvsmc_ros.hang_report import wait_reporting_hang
 
 NODES = ("plant", "trajectory", "controller")
 DEFAULT_PARAMS = Path(__file__).resolve().parents[1] / "config" / "params.yaml"
@@ -183,37 +183,28 @@ class Graph:
 
         A node still running :data:`~tvsmc_ros.hang_report.HANG_REPORT_S` after the signal gets
         its native stacks appended to its log (:func:`~tvsmc_ros.hang_report.native_stacks`),
-        and then at least 3 s more, so that its own stop deadline can add its Python stacks.
+        and then at least 3 s more, so that its own stop deadline can add its Python stacks
+        (:func:`~tvsmc_ros.hang_report.wait_reporting_hang`).
         """
         for p in self.procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
         t0 = time.monotonic()
-        deadline = t0 + grace
-        report_at = t0 + min(HANG_REPORT_S, grace / 2)
         codes: dict[str, int] = {}
         for name, p in self.procs.items():
-            try:
-                codes[name] = p.wait(timeout=max(0.1, report_at - time.monotonic()))
-                continue
-            except subprocess.TimeoutExpired:
-                self._report_hang(name, p.pid)
-            try:
-                codes[name] = p.wait(timeout=max(3.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes[name] = p.wait()
+            code = wait_reporting_hang(p, t0, grace, lambda text, n=name: self._append_log(n, text))
+            codes[name] = -signal.SIGKILL if code is None else code
         for log in self._logs.values():
             log.close()
         self._logs.clear()
         return codes
 
-    def _report_hang(self, name: str, pid: int) -> None:
-        """Append ``name``'s native stacks to its log (it did not stop in time)."""
+    def _append_log(self, name: str, text: str) -> None:
+        """Append ``text`` (a hang report) to ``name``'s log."""
         log = self._logs.get(name)
         if log is None:
             return
-        log.write(native_stacks(pid).encode("utf-8", errors="replace"))
+        log.write(text.encode("utf-8", errors="replace"))
         log.flush()
 
     def __enter__(self) -> Graph:

@@ -17,12 +17,19 @@ import os
 import shutil
 import subprocess
 import sys
+import time
+from collections.abc import Callable
+from typing import Any
 
-__all__ = ["HANG_REPORT_S", "native_stacks"]
+__all__ = ["AFTER_REPORT_S", "HANG_REPORT_S", "native_stacks", "wait_reporting_hang"]
 
 HANG_REPORT_S = 6.0
 """Wait after a stop signal before a still-running node's stacks are taken [s] (below the
 nodes' 8 s stop deadline, so the process is still there to be looked at)."""
+
+AFTER_REPORT_S = 3.0
+"""Least wait after the report before SIGKILL [s], so the node's own stop deadline can add
+its Python stacks to its log."""
 
 
 def _tool(name: str) -> str | None:
@@ -72,3 +79,30 @@ def native_stacks(pid: int, timeout: float = 20.0) -> str:
         parts.append("(neither py-spy nor gdb is installed: no native stacks)\n")
     parts.append("--- end of native stacks ---\n")
     return "".join(parts)
+
+
+def wait_reporting_hang(
+    proc: subprocess.Popen[Any],
+    start: float,
+    grace: float,
+    report: Callable[[str], None],
+) -> int | None:
+    """Wait for ``proc``, signalled at ``start`` (time.monotonic() [s]), to exit.
+
+    Still running :data:`HANG_REPORT_S` (or ``grace / 2``) after ``start``: its
+    :func:`native_stacks` go to ``report``; then it gets until ``start + grace``, and at least
+    :data:`AFTER_REPORT_S` more, before SIGKILL.
+
+    Returns its exit code, or None when it had to be killed (and has been reaped).
+    """
+    report_at = start + min(HANG_REPORT_S, grace / 2)
+    try:
+        return proc.wait(timeout=max(0.1, report_at - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        report(native_stacks(proc.pid))
+    try:
+        return proc.wait(timeout=max(AFTER_REPORT_S, start + grace - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None

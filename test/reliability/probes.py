@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from tvsmc_ros.hang_report import HANG_REPORT_S, native_stacks
+from tvsmc_ros.hang_report import wait_reporting_hang
 
 REPO = Path(__file__).resolve().parents[2]
 CLI = [sys.executable, "-m", "tvsmc_ros.tools.cli"]
@@ -489,18 +489,14 @@ def start_node(
 
 
 def stop_proc(proc: subprocess.Popen[Any], sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
-    """Signal a process and wait; SIGKILL after ``timeout``. Returns the exit code."""
+    """Signal a process and wait; SIGKILL after ``timeout`` (-9999). Returns the exit code.
+
+    Still running half-way (at most 6 s): its native stacks go to the test's output (D22),
+    then it gets more time for its own stop deadline (Python stacks in its log).
+    """
     if proc.poll() is None:
         proc.send_signal(sig)
-    try:
-        return proc.wait(timeout=min(HANG_REPORT_S, timeout / 2))
-    except subprocess.TimeoutExpired:
-        # still running: its native stacks go to the test's output (D22), then more time for
-        # its own stop deadline (Python stacks in its log)
-        print(native_stacks(proc.pid), flush=True)
-    try:
-        return proc.wait(timeout=max(3.0, timeout - min(HANG_REPORT_S, timeout / 2)))
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return -9999
+    code = wait_reporting_hang(
+        proc, time.monotonic(), timeout, lambda text: print(text, flush=True)
+    )
+    return -9999 if code is None else code
