@@ -35,26 +35,38 @@ STUCK = textwrap.dedent(
 )
 
 
-def _start(body: str, deadline: float) -> subprocess.Popen[str]:
-    code = STUCK.format(deadline=deadline, body=body)
+def _run(code: str, env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+    """Start ``python -c code`` and wait for its "ready" line."""
     proc = subprocess.Popen(
-        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
     )
     assert proc.stdout is not None
     assert proc.stdout.readline().strip() == "ready", proc.stderr.read() if proc.stderr else ""
     return proc
 
 
-def test_a_stuck_process_dumps_its_stacks_and_exits_1_after_the_deadline() -> None:
-    proc = _start("stuck_in_teardown()", deadline=1.0)
+def _start(body: str, deadline: float) -> subprocess.Popen[str]:
+    return _run(STUCK.format(deadline=deadline, body=body))
+
+
+def _interrupt(proc: subprocess.Popen[str], timeout: float) -> tuple[int, str, str, float]:
+    """SIGINT ``proc`` and wait for it: (exit code, stdout, stderr, seconds from the signal)."""
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     try:
-        _, err = proc.communicate(timeout=20.0)
+        out, err = proc.communicate(timeout=timeout)
     finally:
         proc.kill()
-    elapsed = time.monotonic() - t0
-    assert proc.returncode == 1, err
+    return proc.returncode, out, err, time.monotonic() - t0
+
+
+def test_a_stuck_process_dumps_its_stacks_and_exits_1_after_the_deadline() -> None:
+    code, _, err, elapsed = _interrupt(_start("stuck_in_teardown()", deadline=1.0), timeout=20.0)
+    assert code == 1, err
     assert 0.9 <= elapsed < 10.0, elapsed
     assert "Timeout" in err and "stuck_in_teardown" in err, err  # faulthandler's dump
 
@@ -147,25 +159,9 @@ HUNG_TEARDOWN = textwrap.dedent(
 def test_a_hung_middleware_teardown_ends_with_the_runs_own_code(ros_env) -> None:
     """D22: once close() has returned, a teardown stuck in native code (GIL held) is ended at
     the stop deadline with the run's exit code (0), after a dump that names where it hung."""
-    deadline = 2.0
-    code = HUNG_TEARDOWN.format(deadline=deadline)
-    proc = subprocess.Popen(
-        [sys.executable, "-c", code],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=ros_env,
-    )
-    assert proc.stdout is not None
-    assert proc.stdout.readline().strip() == "ready", proc.stderr.read() if proc.stderr else ""
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    try:
-        out, err = proc.communicate(timeout=30.0)
-    finally:
-        proc.kill()
-    elapsed = time.monotonic() - t0
-    assert proc.returncode == 0, err
+    proc = _run(HUNG_TEARDOWN.format(deadline=2.0), env=ros_env)
+    code, out, err, elapsed = _interrupt(proc, timeout=30.0)
+    assert code == 0, err
     assert "closed" in out
     assert 0.9 <= elapsed < 10.0, elapsed
     assert "Timeout" in err and "destroy_node" in err, err  # the dump says where
