@@ -12,7 +12,7 @@ from bag_factory import (
 )
 
 from tvsmc_ros.analysis.series import TopicNames, load_series
-from tvsmc_ros.bag.reader import BagError
+from tvsmc_ros.bag.reader import BagError, open_bag
 
 
 @pytest.fixture(scope="module")
@@ -98,3 +98,16 @@ def test_gravity_form_from_metadata_custom_data(exp, tmp_path) -> None:
         w.write(conns[topic], log, TS.serialize_cdr(msg, typ))
     w.close()
     assert load_series(path).labels == {"gravity": "printed"}
+
+
+def test_an_open_bag_is_read_and_left_open(exp, tmp_path) -> None:
+    path = write_rosbags_bag(tmp_path / "o", experiment_messages(exp))
+    with open_bag(path) as bag:
+        s = load_series(bag)
+        again = load_series(bag)  # still open: the caller owns it
+        assert bag.topics()
+    by_path = load_series(path)
+    assert s.source == by_path.source == str(path)
+    for f in ("t_ns", "q", "e1", "tau"):
+        assert np.array_equal(getattr(s, f), getattr(by_path, f))
+        assert np.array_equal(getattr(again, f), getattr(by_path, f))

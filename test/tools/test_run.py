@@ -151,3 +151,27 @@ def test_ctrl_c_stops_every_child_and_finishes_the_bag(tmp_path: Path, ros_env: 
     assert _leftovers(out) == ""
     counts = _counts(out / "bag")
     assert counts["/joint_states"] > 100
+
+
+def test_a_slow_teardown_gives_a_warning_that_names_the_log(ros_env, tmp_path) -> None:
+    """A node that exits 0 after its teardown bound dumped its stacks (a real rclpy node whose
+    destroy_node() hangs in native code, D22) is named in a warning with its log's path."""
+    from nodes.test_process import HUNG_TEARDOWN
+
+    from tvsmc_ros.graph import Graph
+    from tvsmc_ros.tools.run import _teardown_warnings
+
+    graph = Graph(tmp_path / "params.yaml", log_dir=tmp_path)
+    with (tmp_path / "controller.log").open("w") as log:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", HUNG_TEARDOWN.format(deadline=2.0)],
+            stdout=subprocess.PIPE, stderr=log, text=True, env=ros_env,
+        )  # fmt: skip
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30.0) == 0
+    (tmp_path / "plant.log").write_text("plant: done after 2.0 s\n")
+    warnings = _teardown_warnings(graph, {"plant": 0, "controller": 0, "trajectory": None})
+    assert len(warnings) == 1, warnings
+    assert "controller:" in warnings[0] and str(tmp_path / "controller.log") in warnings[0]
+    assert _teardown_warnings(graph, {"controller": 3}) == []  # a failure: _stop_failure's

@@ -152,7 +152,9 @@ def analyze_bag(
     MetricsError
         When fewer than two usable samples remain or the window is outside the data.
     """
-    s = load_series(path, topics)
+    with open_bag(path) as bag:  # one open for the series and the loop health
+        s = load_series(bag, topics)
+        loop = read_loop_health(bag)
     ok = np.all(np.isfinite(s.e1), axis=1) & np.all(np.isfinite(s.tau), axis=1)
     if ok.sum() < 2:
         raise MetricsError(f"{s.source}: fewer than 2 samples with finite e1 and torque")
@@ -173,8 +175,6 @@ def analyze_bag(
     name = label or s.controller or Path(str(path)).name
     wm = (m.window[0] - t0, m.window[1] - t0)
     missing, gap = missing_samples(s.t_ns)
-    with open_bag(path) as bag:
-        loop = read_loop_health(bag)
     return BagReport(name, s, m, wm, s.estimates(), int((~ok).sum()), missing, gap, loop)
 
 

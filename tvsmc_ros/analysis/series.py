@@ -34,7 +34,7 @@ from tvsmc_ros.bag.columns import (
     TrajectoryColumns,
     read_columns,
 )
-from tvsmc_ros.bag.reader import BagError, open_bag
+from tvsmc_ros.bag.reader import Bag, BagError, open_bag
 
 __all__ = ["ADAPTIVE_FIELDS", "KNOWN_FIELDS", "Series", "TopicNames", "load_series"]
 
@@ -198,13 +198,14 @@ def _reference_at(
     return q_d, qdot_d, a.copy()
 
 
-def load_series(path: str | Path, topics: TopicNames | None = None) -> Series:
+def load_series(path: str | Path | Bag, topics: TopicNames | None = None) -> Series:
     """Read a bag into a :class:`Series`.
 
     Parameters
     ----------
-    path : str or Path
-        Bag directory or ``.mcap`` file.
+    path : str, Path or Bag
+        Bag directory or ``.mcap`` file, or a bag already open (left open: its owner closes
+        it).
     topics : TopicNames, optional
         Topic names; the ARCHITECTURE.md defaults when None.
 
@@ -219,18 +220,23 @@ def load_series(path: str | Path, topics: TopicNames | None = None) -> Series:
         inconsistent diagnostics.
     """
     tn = topics or TopicNames()
-    source = str(path)
+    if isinstance(path, Bag):
+        return _series(path, tn, str(path.path))
     with open_bag(path) as bag:
-        custom = bag.custom_data()
-        cols = read_columns(
-            bag,
-            {
-                tn.joint_states: JOINT_STATE,
-                tn.reference: TRAJECTORY,
-                tn.commands: MULTI_ARRAY,
-                tn.diagnostics: MULTI_ARRAY,
-            },
-        )
+        return _series(bag, tn, str(path))
+
+
+def _series(bag: Bag, tn: TopicNames, source: str) -> Series:
+    custom = bag.custom_data()
+    cols = read_columns(
+        bag,
+        {
+            tn.joint_states: JOINT_STATE,
+            tn.reference: TRAJECTORY,
+            tn.commands: MULTI_ARRAY,
+            tn.diagnostics: MULTI_ARRAY,
+        },
+    )
     js = cols.get(tn.joint_states)
     diag = cols.get(tn.diagnostics)
     ref = cols.get(tn.reference)

@@ -288,22 +288,28 @@ def _run_graph(
         monitor.close()
         codes = graph.stop(grace=15.0)
     bad = {n: c for n, c in codes.items() if c not in (0, None)}
-    from tvsmc_ros.nodes.process import TEARDOWN_DUMP_S
-
-    for name in (n for n, c in codes.items() if c == 0):
-        if "Timeout (" in graph.log(name):  # tvsmc_ros.nodes.process.bound_middleware_teardown
-            print(
-                f"tvsmc run: warning: {name}: the middleware's teardown took more than "
-                f"{TEARDOWN_DUMP_S:g} s after the node's work was done (a hang is ended at the "
-                "stop deadline with the run's exit code: RELIABILITY.md D22); its stacks are "
-                f"in {graph.log_dir / f'{name}.log'}",
-                file=sys.stderr,
-            )
+    for warning in _teardown_warnings(graph, codes):
+        print(warning, file=sys.stderr)
     if failure is not None:
         raise RunError(failure)
     if bad:
         details = "\n".join(_stop_failure(graph, n, c) for n, c in bad.items())
         raise RunError(f"nodes did not stop cleanly:\n{details}")
+
+
+def _teardown_warnings(graph: Any, codes: dict[str, int | None]) -> list[str]:
+    """A warning per node that exited 0 but whose log holds the stack dump of a slow middleware
+    teardown (:func:`tvsmc_ros.nodes.process.bound_middleware_teardown`)."""
+    from tvsmc_ros.nodes.process import TEARDOWN_DUMP_S
+
+    return [
+        f"tvsmc run: warning: {name}: the middleware's teardown took more than "
+        f"{TEARDOWN_DUMP_S:g} s after the node's work was done (a hang is ended at the "
+        "stop deadline with the run's exit code: RELIABILITY.md D22); its stacks are "
+        f"in {graph.log_dir / f'{name}.log'}"
+        for name, code in codes.items()
+        if code == 0 and "Timeout (" in graph.log(name)  # faulthandler's dump
+    ]
 
 
 def _wait_for_recorder(graph: Any, monitor: _Monitor, interrupted: list[bool]) -> bool:
