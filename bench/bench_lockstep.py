@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -286,7 +287,8 @@ def main() -> int:
         floor_txt = "" if args.no_floor else f" | message-pattern floor {floor[-1]:8.0f} steps/s"
         print(
             f"run {i + 1}: raw ping-pong {raw[-1]:8.0f} round trips/s{floor_txt} | "
-            f"lockstep graph {closed[-1]:8.0f} steps/s | CPU steal {steal_s() - stolen:.2f} s",
+            f"lockstep graph {closed[-1]:8.0f} steps/s = {closed[-1] / raw[-1]:6.1%} of this "
+            f"round's ping-pong | CPU steal {steal_s() - stolen:.2f} s",
             flush=True,
         )
     best_raw, best_graph = max(raw), max(closed)
@@ -302,6 +304,13 @@ def main() -> int:
         f"= {best_graph / 1000.0:.2f}x real time at 1 kHz (target >= 2x)"
     )
     print(f"ratio graph / raw ping-pong: {best_graph / best_raw:.1%} (target >= 70 %)")
+    per_round = sorted(g / r for g, r in zip(closed, raw, strict=True))
+    met = sum(x >= 0.70 for x in per_round)
+    print(
+        f"per round (graph / the same round's ping-pong): median {statistics.median(per_round):.1%}"
+        f", range {per_round[0]:.1%}-{per_round[-1]:.1%}, >= 70 % in {met} of {len(per_round)}"
+        " (the machine's speed drifts between rounds: both figures matter)"
+    )
     if floor:
         print(f"ratio graph / floor: {best_graph / best_floor:.1%}")
     return 0
