@@ -69,6 +69,7 @@ def test_helpers_accept_and_convert() -> None:
     assert cfgmod.one_of("x", "a", ("a", "b")) == "a"
     assert cfgmod.vector("x", 2) == (2.0,)
     assert cfgmod.vector("x", [1, 2], length=2) == (1.0, 2.0)
+    assert cfgmod.ros_names("n", ("joint1", "ellbogen_gelenk_ü")) == ["joint1", "ellbogen_gelenk_ü"]
 
 
 @pytest.mark.parametrize(
@@ -87,6 +88,11 @@ def test_helpers_accept_and_convert() -> None:
         (lambda: cfgmod.vector("x", [1.0], allowed_lengths=(2, 3)), "x", "2 or 3 entries"),
         (lambda: cfgmod.vector("x", [1.0, -1.0], minimum=0.0), "x[1]", ">= 0"),
         (lambda: cfgmod.vector("x", [0.0], minimum=0.0, strict=True), "x[0]", "> 0"),
+        (lambda: cfgmod.ros_names("n", ["a", ""]), "n[1]", "non-empty string"),
+        (lambda: cfgmod.ros_names("n", ["a", 3]), "n[1]", "non-empty string"),
+        (lambda: cfgmod.ros_names("n", ["a\x00b"]), "n[0]", "NUL"),
+        (lambda: cfgmod.ros_names("n", ["\ud800"]), "n[0]", "UTF-8"),
+        (lambda: cfgmod.ros_names("n", ["a", "b", "a"]), "n[2]", "differ"),
     ],
 )
 def test_helpers_refuse(call: Any, field: str, rule: str) -> None:
@@ -149,8 +155,18 @@ def test_tvsmc_config_refuses(changes: dict[str, Any], field: str, rule: str) ->
     _refused(lambda: TVSMCConfig(**changes), field, rule, value)
 
 
-FLOAT_FIELDS = ("tf", "n", "p", "delta", "eta", "d_hat_max", "adapt_dt_max", "epsilon", "rho",
-                "tau_max")
+FLOAT_FIELDS = (
+    "tf",
+    "n",
+    "p",
+    "delta",
+    "eta",
+    "d_hat_max",
+    "adapt_dt_max",
+    "epsilon",
+    "rho",
+    "tau_max",
+)
 VECTOR_FIELDS = ("K", "d_bounds", "lambda_gains", "d_hat_init")
 STRING_FIELDS = ("switching", "saturation", "inverse_norm")
 
@@ -202,15 +218,17 @@ def test_normalised_types() -> None:
 
 def test_k_with_wrong_length_for_the_model_is_refused() -> None:
     cfg = TVSMCConfig(K=(1.0, 2.0, 3.0))
-    _refused(lambda: build_controller("rtvsmc", TwoLinkArm.nominal(), cfg), "K",
-             "must have 1 or 2 entries")
+    _refused(
+        lambda: build_controller("rtvsmc", TwoLinkArm.nominal(), cfg),
+        "K",
+        "must have 1 or 2 entries",
+    )
     assert np.array_equal(TVSMCConfig(K=(1.0, 2.0)).gain_vector(2), [1.0, 2.0])
     assert np.array_equal(TVSMCConfig(K=7.0).gain_vector(3), [7.0, 7.0, 7.0])
 
 
 def test_from_mapping_refuses_unknown_and_round_trips() -> None:
-    err = _refused(lambda: TVSMCConfig.from_mapping({"tf": 1.0, "kp": 3.0}), "kp",
-                   "unknown option")
+    err = _refused(lambda: TVSMCConfig.from_mapping({"tf": 1.0, "kp": 3.0}), "kp", "unknown option")
     assert "tf" in err.rule  # lists the known names
     c = TVSMCConfig(tf=2.0, K=(10.0, 20.0), switching="sign")
     assert TVSMCConfig.from_mapping(c.to_mapping()) == c
@@ -219,10 +237,16 @@ def test_from_mapping_refuses_unknown_and_round_trips() -> None:
 
 def test_build_controller_refuses_unknown_mode_and_bad_config() -> None:
     _refused(lambda: build_controller("pid", TwoLinkArm.nominal()), "mode", "one of")
-    _refused(lambda: build_controller("rtvsmc", TwoLinkArm.nominal(), 3), "config",
-             "TVSMCConfig or a mapping")
-    _refused(lambda: build_controller("atvsmc", TwoLinkArm.nominal(), {"rho": 2.0}), "rho",
-             "open interval")
+    _refused(
+        lambda: build_controller("rtvsmc", TwoLinkArm.nominal(), 3),
+        "config",
+        "TVSMCConfig or a mapping",
+    )
+    _refused(
+        lambda: build_controller("atvsmc", TwoLinkArm.nominal(), {"rho": 2.0}),
+        "rho",
+        "open interval",
+    )
 
 
 def test_metadata_declares_every_field() -> None:
@@ -343,8 +367,7 @@ def test_plant_refuses(kwargs: dict[str, Any], field: str, rule: str) -> None:
 
 def test_plant_refuses_a_non_model_and_eq77_on_three_joints() -> None:
     _refused(lambda: Plant("arm"), "model", "RobotModel")  # type: ignore[arg-type]
-    _refused(lambda: Plant(DecoupledMasses(), Disturbance()), "disturbance.enabled",
-             "2 joints")
+    _refused(lambda: Plant(DecoupledMasses(), Disturbance()), "disturbance.enabled", "2 joints")
 
 
 def test_cap_takes_a_positive_number_or_inf_and_names_the_rule() -> None:
@@ -352,7 +375,12 @@ def test_cap_takes_a_positive_number_or_inf_and_names_the_rule() -> None:
 
     assert cap("d_hat_max", 3) == 3.0 and isinstance(cap("d_hat_max", 3), float)
     assert cap("d_hat_max", float("inf")) == float("inf")
-    for bad, rule in ((True, "a number"), ("5", "a number"), (float("nan"), "a number"),
-                      (0.0, "> 0"), (-1.0, "> 0")):
+    for bad, rule in (
+        (True, "a number"),
+        ("5", "a number"),
+        (float("nan"), "a number"),
+        (0.0, "> 0"),
+        (-1.0, "> 0"),
+    ):
         with pytest.raises(ConfigError, match=rule):
             cap("d_hat_max", bad)  # type: ignore[arg-type]

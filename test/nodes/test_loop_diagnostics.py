@@ -22,7 +22,8 @@ from tvsmc_ros.nodes.loop_diagnostics import (
 )
 
 H = 1_000_000  # 1 ms [ns]
-text = st.text(st.characters(exclude_characters="\x00"), max_size=20)  # ROS strings hold no NUL
+# ROS strings: UTF-8 text (no lone surrogates, which UTF-8 cannot encode) without NUL
+text = st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=20)
 statuses = st.lists(
     st.builds(
         Status,
@@ -112,3 +113,11 @@ def test_windows_restart_and_totals_accumulate() -> None:
     assert second.value("missed_periods") == "6"
     assert second.value("worst_late_ms") == "6.000"
     assert second.value("periods") == "1500"
+
+
+@pytest.mark.parametrize("bad", ["\ud800", "a\x00b"])
+def test_a_string_that_is_no_ros_string_is_refused_by_name(bad: str) -> None:
+    """A lone surrogate (UTF-8 cannot encode it) or a NUL: a CdrError that quotes the string."""
+    with pytest.raises(CdrError, match="string") as err:
+        encode_diagnostic_array(0, [Status(OK, "plant: realtime loop", "", bad, ())])
+    assert repr(bad) in str(err.value)

@@ -26,6 +26,9 @@ NODE_CASES = [
     ("plant", "plant:\n  ros__parameters:\n    realtime_priority: 120\n", "realtime_priority"),
     ("controller", "controller:\n  ros__parameters:\n    realtime_priority: -1\n", "priority"),
     ("trajectory", "trajectory:\n  ros__parameters:\n    preview_points: many\n", "preview_points"),
+    ("plant", "plant:\n  ros__parameters:\n    joint_names: [a, a]\n", "joint_names[1]"),
+    ("trajectory", "trajectory:\n  ros__parameters:\n    joint_names: ['', b]\n", "joint_names[0]"),
+    ("controller", "controller:\n  ros__parameters:\n    joint_names: [j, j]\n", "joint_names[1]"),
     ("recorder", "recorder:\n  ros__parameters:\n    flush_period: often\n", "flush_period"),
     *[
         (n, f"{n}:\n  ros__parameters:\n    time_mode: realtime\n    use_sim_time: true\n",

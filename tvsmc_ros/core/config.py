@@ -119,3 +119,24 @@ def vector(
                 op = ">" if strict else ">="
                 raise ConfigError(f"{field}[{i}]", v, f"must be {op} {minimum:g}")
     return out
+
+
+def ros_names(field: str, value: Sequence[str]) -> list[str]:
+    """Names for message fields (joint names): distinct, non-empty ROS strings, i.e. UTF-8
+    text without NUL (which would end the string on the wire)."""
+    names = list(value)
+    for i, name in enumerate(names):
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{field}[{i}]", name, "must be a non-empty string")
+        if "\x00" in name:
+            raise ConfigError(f"{field}[{i}]", name, "must not hold a NUL character")
+        try:
+            name.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ConfigError(f"{field}[{i}]", name, "must be valid UTF-8 text") from None
+    seen: set[str] = set()
+    for i, name in enumerate(names):
+        if name in seen:
+            raise ConfigError(f"{field}[{i}]", name, "must differ from the other names")
+        seen.add(name)
+    return names

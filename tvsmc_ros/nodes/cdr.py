@@ -52,8 +52,21 @@ class Writer:
         self.buf += _TIME.pack(sec, nanosec)
 
     def string(self, text: str) -> None:
-        """A string with its length prefix and NUL."""
-        raw = text.encode("utf-8")
+        """A string with its length prefix and NUL.
+
+        Raises
+        ------
+        CdrError
+            When ``text`` is not a ROS string: it holds a NUL (the terminator) or a character
+            UTF-8 cannot encode (a lone surrogate, e.g. from a mis-decoded byte string).
+        """
+        if "\x00" in text:
+            raise CdrError(f"string {text!r} holds a NUL character, which ends a ROS string")
+        try:
+            raw = text.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            bad = exc.object[exc.start : exc.end]
+            raise CdrError(f"string {text!r} is not valid UTF-8 text ({bad!r})") from None
         self.u32(len(raw) + 1)
         self.buf += raw + b"\x00"
 

@@ -71,7 +71,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from tvsmc_ros.core.config import ConfigError, one_of, positive
+from tvsmc_ros.core.config import ConfigError, one_of, positive, ros_names
 from tvsmc_ros.core.controllers import Controller, build_controller
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
 from tvsmc_ros.core.timebase import state_stamp_verdict
@@ -166,6 +166,7 @@ class ControllerNode(Node):
             raise ConfigError(
                 "joint_names", self.joint_names, f"must name {self.model.n_joints} joints"
             )
+        ros_names("joint_names", self.joint_names)
         self.config = build_config(self.mode, self.values)
         self.ctrl = build_controller(self.mode, self.model, self.config)
         self._carried: dict[str, dict[str, Any]] = {}

@@ -59,7 +59,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from tvsmc_ros.core.config import ConfigError, finite, one_of, positive
+from tvsmc_ros.core.config import ConfigError, finite, one_of, positive, ros_names
 from tvsmc_ros.core.disturbance import Disturbance
 from tvsmc_ros.core.loop_health import LoopHealth, WatchdogEvent
 from tvsmc_ros.core.models import GRAVITY_FORMS, TwoLinkArm
@@ -225,6 +225,7 @@ class PlantNode(Node):
         self.n_joints = self.plant.model.n_joints
         if len(self.joint_names) != self.n_joints:
             raise ConfigError("joint_names", self.joint_names, f"must name {self.n_joints} joints")
+        ros_names("joint_names", self.joint_names)
         self.n_steps = int(round(duration / period)) if duration > 0 else 0
 
     def _warm_up(self) -> None:

@@ -38,7 +38,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from tvsmc_ros.core.config import ConfigError, one_of, positive
+from tvsmc_ros.core.config import ConfigError, one_of, positive, ros_names
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.core.trajectories import PROFILES, make_reference
 from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_PUB_QOS, time_to_ns
@@ -97,6 +97,7 @@ class TrajectoryNode(Node):
                 self.joint_names,
                 f"must name the profile's {self.reference.n_joints} joints",
             )
+        ros_names("joint_names", self.joint_names)
         self.time_mode = declare_time_mode(self)
         self.published = 0
         self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_PUB_QOS)
