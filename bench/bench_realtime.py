@@ -8,13 +8,15 @@ Both are measured the same way in this process, by the arrival times of their me
 Prints rate (vs 1000 Hz nominal) and |period - 1 ms| p50/p99/max for both, and the ratios
 (targets: rate within 0.5 % of nominal; p99 no worse than the bare timer's).
 
-Usage: python bench/bench_realtime.py [--seconds 5]   (DDS on localhost, ROS_DOMAIN_ID 218)
+Usage: python bench/bench_realtime.py [--seconds 5] [--repeat N]
+(DDS on localhost, ROS_DOMAIN_ID 218 unless set)
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -100,9 +102,42 @@ def show(name: str, s: dict[str, float]) -> None:
     )
 
 
+def one_round(node: rclpy.node.Node, seconds: float, priority: int) -> dict[str, dict[str, float]]:
+    """The bare timer, then the graph, measured the same way: their stats by name."""
+    child = subprocess.Popen([sys.executable, __file__, "--timer-child"], env=dict(os.environ))
+    try:
+        bare = stats(arrivals(node, {TIMER_TOPIC: Float64MultiArray}, seconds)[TIMER_TOPIC])
+    finally:
+        child.send_signal(2)
+        child.wait(10)
+    with tempfile.TemporaryDirectory() as tmp:
+        params = write_params(
+            Path(tmp) / "params.yaml",
+            realtime_overrides(
+                plant={"duration": seconds + 30.0, "realtime_priority": priority},
+                controller={"realtime_priority": priority},
+            ),
+        )
+        graph = Graph(params, log_dir=tmp).start()
+        try:
+            got = arrivals(
+                node,
+                {"/effort_controller/commands": Float64MultiArray, "/joint_states": JointState},
+                seconds,
+            )
+        finally:
+            graph.stop()
+    return {
+        "bare create_timer": bare,
+        "graph plant states": stats(got["/joint_states"]),
+        "graph commands": stats(got["/effort_controller/commands"]),
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--repeat", type=int, default=1, help="rounds (bare timer, then graph)")
     ap.add_argument(
         "--priority",
         type=int,
@@ -115,41 +150,32 @@ def main() -> int:
         return timer_child()
     rclpy.init()
     node = rclpy.create_node("bench_realtime")
-    child = subprocess.Popen([sys.executable, __file__, "--timer-child"], env=dict(os.environ))
-    try:
-        bare = stats(arrivals(node, {TIMER_TOPIC: Float64MultiArray}, args.seconds)[TIMER_TOPIC])
-    finally:
-        child.send_signal(2)
-        child.wait(10)
-    with tempfile.TemporaryDirectory() as tmp:
-        params = write_params(
-            Path(tmp) / "params.yaml",
-            realtime_overrides(
-                plant={"duration": args.seconds + 30.0, "realtime_priority": args.priority},
-                controller={"realtime_priority": args.priority},
-            ),
+    rounds = []
+    for i in range(args.repeat):
+        r = one_round(node, args.seconds, args.priority)
+        rounds.append(r)
+        if args.repeat > 1:
+            print(f"round {i + 1}:", flush=True)
+        for name, st in r.items():
+            show(name, st)
+        ctl, bare = r["graph commands"], r["bare create_timer"]
+        print(
+            f"rate error: graph {abs(ctl['rate'] / 1000.0 - 1.0):.2%} (target <= 0.5 %), "
+            f"bare timer {abs(bare['rate'] / 1000.0 - 1.0):.2%}"
         )
-        graph = Graph(params, log_dir=tmp).start()
-        try:
-            got = arrivals(
-                node,
-                {"/effort_controller/commands": Float64MultiArray, "/joint_states": JointState},
-                args.seconds,
-            )
-            ctl = stats(got["/effort_controller/commands"])
-            plant = stats(got["/joint_states"])
-        finally:
-            graph.stop()
+        print(f"p99 ratio graph / bare timer: {ctl['p99'] / bare['p99']:.2f} (target <= 1.0)")
     node.destroy_node()
     rclpy.try_shutdown()
-    show("bare create_timer", bare)
-    show("graph plant states", plant)
-    show("graph commands", ctl)
-    print(
-        f"rate error: graph {abs(ctl['rate'] / 1000.0 - 1.0):.2%} (target <= 0.5 %), "
-        f"bare timer {abs(bare['rate'] / 1000.0 - 1.0):.2%}"
-    )
-    print(f"p99 ratio graph / bare timer: {ctl['p99'] / bare['p99']:.2f} (target <= 1.0)")
+    if args.repeat > 1:
+        err = [abs(r["graph commands"]["rate"] / 1000.0 - 1.0) for r in rounds]
+        ratio = [r["graph commands"]["p99"] / r["bare create_timer"]["p99"] for r in rounds]
+        both = sum(e <= 0.005 and q <= 1.0 for e, q in zip(err, ratio, strict=True))
+        print(
+            f"over {len(rounds)} rounds: graph rate error median {statistics.median(err):.2%} "
+            f"(<= 0.5 % in {sum(e <= 0.005 for e in err)}), p99 ratio median "
+            f"{statistics.median(ratio):.2f} (<= 1.0 in {sum(q <= 1.0 for q in ratio)}), "
+            f"both targets in {both}"
+        )
     return 0
 
 

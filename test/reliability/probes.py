@@ -281,6 +281,7 @@ class Seen:
     diags: list[tuple[int, dict[str, np.ndarray]]] = field(default_factory=list)
     states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     loop: list[Any] = field(default_factory=list)  # the plant's /diagnostics statuses
+    references: list[float] = field(default_factory=list)  # /reference arrivals [monotonic s]
 
     def command_at(self, t_ns: int) -> np.ndarray | None:
         for t, tau in self.commands:
@@ -332,6 +333,13 @@ class Injector:
 
         self.node.create_subscription(
             DiagnosticArray, "/diagnostics", self._on_loop_health, 10, raw=True
+        )
+        self.node.create_subscription(
+            JointTrajectory,
+            "/reference",
+            lambda _data: self.seen.references.append(time.monotonic()),
+            REFERENCE_QOS,
+            raw=True,
         )
 
     def _on_loop_health(self, data: bytes) -> None:
@@ -386,6 +394,16 @@ class Injector:
 
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
+
+    def reference_report(self, since: float) -> str:
+        """What this probe saw of /reference since monotonic ``since``: its writers and windows
+        (tells a trajectory node that stopped publishing from a reader that did not match)."""
+        got = [t for t in self.seen.references if t >= since]
+        last = f", the last {time.monotonic() - got[-1]:.1f} s ago" if got else ""
+        return (
+            f"probe: {self.node.count_publishers('/reference')} /reference publishers on the "
+            f"graph (its own included), {len(got)} windows received since{last}"
+        )
 
     def close(self) -> None:
         self.executor.remove_node(self.node)

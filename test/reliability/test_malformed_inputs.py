@@ -16,6 +16,7 @@ effort in /joint_states stays finite, within the clip, and falls to zero after
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -315,7 +316,9 @@ def test_state_beyond_the_reference_is_answered_when_its_window_arrives(loop: Lo
     loop.inj.js_pub.publish(joint_state_msg(t_ns, NAMES, q, dq, [0.0, 0.0]))
     loop.inj.spin_for(0.5)
     assert loop.count(t_ns) == 0, "answered a state no reference covers"
-    assert "waiting for a reference at t=" + str(t_ns) in loop.tail()
+    # the wait says what the controller knows of /reference: here, this probe's writer
+    waiting = rf"waiting for a reference at t={t_ns} ns \(1 /reference publisher matched, last "
+    assert re.search(waiting + r"window \d+\.\d s ago\)", loop.tail()), loop.tail()
     loop.window(WINDOW, 200)  # covers WINDOW .. WINDOW + 199
     assert loop.inj.spin_until(lambda: loop.count(t_ns) == 1, 5.0), loop.tail()
     want = loop.expected(t_ns, q, dq)

@@ -251,9 +251,15 @@ class TestRealtime:
             "torque held after command_timeout"
         )
         t_restart = rt.latest_state()
+        restarted_at = time.monotonic()
         rt.restart("controller", "_restarted")
         ok = rt.inj.spin_until(lambda: len(rt.diags_after(t_restart)) > 1300, 60.0)
-        assert ok, rt.all_logs()
+        if not ok:  # D24: say whether the trajectory node still published, and where it was
+            from tvsmc_ros.hang_report import native_stacks
+
+            stacks = native_stacks(rt.procs["trajectory"].pid)
+            report = rt.inj.reference_report(restarted_at)
+            pytest.fail(f"{report}\n{rt.all_logs()}\n--- trajectory's stacks\n{stacks}")
         rows = rt.diags_after(t_restart)
         # armed afresh (the probe may match the new diagnostics publisher a few samples late)
         # (under load the probe was seen to match the new publisher ~1 s late: 2 s of slack; a

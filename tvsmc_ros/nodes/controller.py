@@ -187,7 +187,7 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(
             Float64MultiArray, "/tvsmc/diagnostics", STREAM_PUB_QOS
         )
-        self.create_subscription(
+        self._ref_sub = self.create_subscription(
             JointTrajectory, "/reference", self._on_reference, REFERENCE_QOS, raw=True
         )
         self._states = StateCodec(self.joint_names)
@@ -430,6 +430,16 @@ class ControllerNode(Node):
             self._diagnostics.encode(state.t_ns, self.mode, rows, self._diag_labels)
         )
 
+    def _reference_source(self) -> str:
+        """What a waiting controller knows of /reference: matched writers, last window."""
+        writers = self._ref_sub.get_publisher_count()
+        last = (
+            "no window received yet"
+            if self._ref_at < 0
+            else f"last window {time.monotonic() - self._ref_at:.1f} s ago"
+        )
+        return f"{writers} /reference publisher{'' if writers == 1 else 's'} matched, {last}"
+
     def _reference(self, q: np.ndarray, t_ns: int, realtime: bool) -> ReferenceSample | None:
         """The reference at ``t_ns``; realtime: a safe hold of ``q`` when /reference is stale.
 
@@ -450,7 +460,8 @@ class ControllerNode(Node):
             return ref
         if not realtime or self._ref_at < 0:
             self.get_logger().info(
-                f"waiting for a reference at t={t_ns} ns", throttle_duration_sec=_WARN_PERIOD
+                f"waiting for a reference at t={t_ns} ns ({self._reference_source()})",
+                throttle_duration_sec=_WARN_PERIOD,
             )
             return None
         if self._hold is None:
