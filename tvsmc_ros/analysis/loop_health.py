@@ -18,6 +18,7 @@ from tvsmc_ros.nodes.loop_diagnostics import (
     ERROR,
     OK,
     STATUS_NAME,
+    TOTAL_KEYS,
     WARN,
     Status,
     decode_diagnostic_array,
@@ -27,14 +28,6 @@ __all__ = ["DIAGNOSTICS_TOPIC", "LoopHealthSummary", "read_loop_health"]
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 _TYPE = "diagnostic_msgs/msg/DiagnosticArray"
-_TOTALS = (
-    "periods",
-    "overruns",
-    "missed_periods",
-    "worst_late_ms",
-    "watchdog_trips",
-    "unactuated_ms",
-)
 
 
 @dataclass(frozen=True)
@@ -109,5 +102,5 @@ def read_loop_health(bag: Bag, topic: str = DIAGNOSTICS_TOPIC) -> LoopHealthSumm
             last = status
     if last is None:
         return None
-    totals = {key: _number(last, key) for key in _TOTALS}
+    totals = {key: _number(last, key) for key in TOTAL_KEYS}
     return LoopHealthSummary(reports, levels[OK], levels[WARN], levels[ERROR], totals, unreadable)

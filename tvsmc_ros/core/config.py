@@ -121,19 +121,31 @@ def vector(
     return out
 
 
+def ros_string_fault(text: str) -> str | None:
+    """Why ``text`` is no ROS string (UTF-8 text without NUL, which would end it on the wire),
+    or None when it is one. The one rule for the CDR writer and for names given as
+    parameters (:func:`ros_names`)."""
+    if "\x00" in text:
+        return "holds a NUL character, which ends a ROS string"
+    if text.isascii():  # O(1) in CPython: the common case needs no trial encoding
+        return None
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        return f"is not valid UTF-8 text ({exc.object[exc.start : exc.end]!r})"
+    return None
+
+
 def ros_names(field: str, value: Sequence[str]) -> list[str]:
-    """Names for message fields (joint names): distinct, non-empty ROS strings, i.e. UTF-8
-    text without NUL (which would end the string on the wire)."""
+    """Names for message fields (joint names): distinct, non-empty ROS strings
+    (:func:`ros_string_fault`)."""
     names = list(value)
     for i, name in enumerate(names):
         if not isinstance(name, str) or not name:
             raise ConfigError(f"{field}[{i}]", name, "must be a non-empty string")
-        if "\x00" in name:
-            raise ConfigError(f"{field}[{i}]", name, "must not hold a NUL character")
-        try:
-            name.encode("utf-8")
-        except UnicodeEncodeError:
-            raise ConfigError(f"{field}[{i}]", name, "must be valid UTF-8 text") from None
+        fault = ros_string_fault(name)
+        if fault is not None:
+            raise ConfigError(f"{field}[{i}]", name, f"must be a ROS string: it {fault}")
     seen: set[str] = set()
     for i, name in enumerate(names):
         if name in seen:

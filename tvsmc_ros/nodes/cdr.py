@@ -18,6 +18,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from tvsmc_ros.core.config import ros_string_fault
+
 FloatArray = NDArray[np.float64]
 HEADER = b"\x00\x01\x00\x00"
 _U32 = struct.Struct("<I")
@@ -41,6 +43,10 @@ class Writer:
         if pad:
             self.buf += b"\x00" * pad
 
+    def u8(self, value: int) -> None:
+        """uint8 / byte (no alignment)."""
+        self.buf += bytes((value,))
+
     def u32(self, value: int) -> None:
         """uint32 (also the sequence/string length prefix)."""
         self._align(4)
@@ -57,16 +63,14 @@ class Writer:
         Raises
         ------
         CdrError
-            When ``text`` is not a ROS string: it holds a NUL (the terminator) or a character
-            UTF-8 cannot encode (a lone surrogate, e.g. from a mis-decoded byte string).
+            When ``text`` is not a ROS string (:func:`~tvsmc_ros.core.config.ros_string_fault`):
+            it holds a NUL (the terminator) or a character UTF-8 cannot encode (a lone
+            surrogate, e.g. from a mis-decoded byte string).
         """
-        if "\x00" in text:
-            raise CdrError(f"string {text!r} holds a NUL character, which ends a ROS string")
-        try:
-            raw = text.encode("utf-8")
-        except UnicodeEncodeError as exc:
-            bad = exc.object[exc.start : exc.end]
-            raise CdrError(f"string {text!r} is not valid UTF-8 text ({bad!r})") from None
+        fault = ros_string_fault(text)
+        if fault is not None:
+            raise CdrError(f"string {text!r} {fault}")
+        raw = text.encode("utf-8")
         self.u32(len(raw) + 1)
         self.buf += raw + b"\x00"
 
@@ -100,6 +104,12 @@ class Reader:
     def _need(self, n: int) -> None:
         if self.pos + n > len(self.data):
             raise CdrError("message is truncated")
+
+    def u8(self) -> int:
+        """uint8 / byte (no alignment)."""
+        self._need(1)
+        self.pos += 1
+        return self.data[self.pos - 1]
 
     def u32(self) -> int:
         """uint32."""

@@ -31,6 +31,7 @@ __all__ = [
     "MISSED_WARN_FRACTION",
     "OK",
     "STATUS_NAME",
+    "TOTAL_KEYS",
     "WARN",
     "Status",
     "decode_diagnostic_array",
@@ -41,6 +42,15 @@ __all__ = [
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 STATUS_NAME = "plant: realtime loop"
 HARDWARE_ID = "tvsmc_ros simulated 2-link arm"
+TOTAL_KEYS = (
+    "periods",
+    "overruns",
+    "missed_periods",
+    "worst_late_ms",
+    "watchdog_trips",
+    "unactuated_ms",
+)
+"""Keys of the run's totals in every status (the rest are the window's and the settings)."""
 MISSED_WARN_FRACTION = 0.005
 """Share of a window's periods missed above which the window is WARN (issue 3: 0.5 %)."""
 
@@ -103,7 +113,7 @@ def encode_diagnostic_array(stamp_ns: int, statuses: tuple[Status, ...] | list[S
     w.string("")
     w.u32(len(statuses))
     for st in statuses:
-        w.buf += bytes((st.level,))  # byte level: no alignment
+        w.u8(st.level)
         w.string(st.name)
         w.string(st.message)
         w.string(st.hardware_id)
@@ -136,10 +146,7 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, list[Status]]:
         r.string()  # frame_id
         statuses = []
         for _ in range(_count(r, 17)):  # level + 3 empty strings (4 B each) + a count
-            if r.pos >= len(data):
-                raise CdrError("message is truncated")
-            level = data[r.pos]
-            r.pos += 1
+            level = r.u8()
             name, message, hardware_id = r.string(), r.string(), r.string()
             values = tuple((r.string(), r.string()) for _ in range(_count(r, 8)))
             statuses.append(Status(level, name, message, hardware_id, values))

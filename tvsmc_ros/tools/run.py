@@ -308,8 +308,14 @@ def _teardown_warnings(graph: Any, codes: dict[str, int | None]) -> list[str]:
         "stop deadline with the run's exit code: RELIABILITY.md D22); its stacks are "
         f"in {graph.log_dir / f'{name}.log'}"
         for name, code in codes.items()
-        if code == 0 and "Timeout (" in graph.log(name)  # faulthandler's dump
+        if code == 0 and _dumped_stacks(graph.log(name))
     ]
+
+
+def _dumped_stacks(log: str) -> bool:
+    """Whether a node's log holds faulthandler's timed stack dump ("Timeout (0:00:03)!"), which
+    :mod:`tvsmc_ros.nodes.process` arms at a stop signal (deadline) and after close()."""
+    return "Timeout (" in log
 
 
 def _wait_for_recorder(graph: Any, monitor: _Monitor, interrupted: list[bool]) -> bool:
@@ -344,7 +350,7 @@ def _stop_failure(graph: Any, name: str, code: int) -> str:
     from tvsmc_ros.nodes.process import STOP_DEADLINE_S
 
     log = graph.log(name)
-    if code == 1 and "Timeout (" in log:  # faulthandler's dump (tvsmc_ros.nodes.process)
+    if code == 1 and _dumped_stacks(log):
         path = graph.log_dir / f"{name}.log"
         return (
             f"  {name}: did not finish its teardown within {STOP_DEADLINE_S:g} s of the stop "
