@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,6 +50,12 @@ class Run:
 
     def restart(self, name: str, tag: str) -> None:
         self.procs[name] = start_node(name, self.params, self.env, self.logs, tag=tag)
+
+    def longest_state_gap(self, t0: int) -> int:
+        """The longest step between the probe's state stamps from ``t0`` on [ns] (its
+        subscription is reliable: a gap is time in which the plant published nothing)."""
+        stamps = sorted(t for t, *_ in self.inj.seen.states if t > t0)
+        return int(np.diff(np.array([t0, *stamps])).max()) if stamps else 0
 
     def latest_state(self) -> int:
         """The newest stamp seen anywhere (states, commands, diagnostics) after draining."""
@@ -162,25 +168,21 @@ class TestRealtime:
         def after_stop() -> list:
             return rt.inj.seen.loop[loop_before:]
 
+        def first(window: Callable[[Any], bool]) -> int | None:
+            """Index of the first report after the stop whose window ``window`` accepts."""
+            return next((i for i, st in enumerate(after_stop()) if window(st)), None)
+
         def overrun_at() -> int | None:
-            return next(
-                (
-                    i
-                    for i, st in enumerate(after_stop())
-                    if float(st.value("window_worst_late_ms") or 0) >= 550.0
+            return first(
+                lambda st: (
+                    float(st.value("window_worst_late_ms") or 0) >= 550.0
                     and int(st.value("window_missed_periods") or 0) >= 500
-                ),
-                None,
+                )
             )
 
         def tripped_at() -> int | None:
-            return next(
-                (
-                    i
-                    for i, st in enumerate(after_stop())
-                    if st.level == ERROR and int(st.value("window_watchdog_trips") or 0) >= 1
-                ),
-                None,
+            return first(
+                lambda st: st.level == ERROR and int(st.value("window_watchdog_trips") or 0) >= 1
             )
 
         ok = rt.inj.spin_until(lambda: None not in (overrun_at(), tripped_at()), 5.0)
@@ -205,8 +207,7 @@ class TestRealtime:
             rt.inj.spin_for(1.0)
             rt.procs["trajectory"].send_signal(signal.SIGCONT)
             assert rt.inj.spin_until(lambda: len(rt.diags_after(t0 + 1300 * H_NS)) > 100, 10.0)
-            stamps = sorted(t for t, *_ in rt.inj.seen.states if t > t0)
-            return t0, float(np.diff(np.array([t0, *stamps])).max()) / 1e9
+            return t0, rt.longest_state_gap(t0) / 1e9
 
         t0, gap = stop_trajectory()
         if gap > 0.5:
@@ -308,8 +309,7 @@ class TestRealtime:
         # Not counted: time in which the plant published no state at all (no controller can
         # answer then): after a SIGKILL its loop was seen to stall for 1000 ms (D13),
         # which the probe sees as a gap in the stamps of the states it received (reliable).
-        stamps = sorted(t for t, *_ in rt.inj.seen.states if t >= t_kill)
-        silent = max(int(np.diff(stamps).max()) - H_NS, 0) if len(stamps) > 1 else 0
+        silent = max(rt.longest_state_gap(t_kill) - H_NS, 0)
         late = held[0] - t_kill - silent
         assert late <= int((REFERENCE_TIMEOUT + 1.0) * 1e9), (
             f"hold came {late / 1e6:.0f} ms after the kill, not counting the plant's longest "
