@@ -194,6 +194,30 @@ def test_joint_name_change_is_refused() -> None:
         decode_spans(JOINT_STATE, buf, spans, "test", sink)
 
 
+@pytest.mark.parametrize("bad", ["stamp=1x.000000001", "stamp=12/000000001", "stamp=12.00000000:"])
+def test_a_non_digit_in_a_stamp_label_is_not_taken_for_one(bad: str) -> None:
+    """Messages of one length whose stamp label differs from the template's in one byte
+    ('/' and ':' are the bytes next to the digits): the odd one is decoded on its own, and its
+    label is then no stamp, so the layout has changed."""
+    labels = ["stamp=12.000000001", "stamp=13.000000002", bad, "stamp=14.000000003"]
+    blobs = [
+        bytes(TS.serialize_cdr(multi_array([(lab, 1, 1), ("fields=a,b", 2, 2)], [k, k]), F64MA))
+        for k, lab in enumerate(labels)
+    ]
+    buf, spans = _chunk(blobs, [0] * len(blobs))
+    assert len(set(spans.length.tolist())) == 1
+    sink = _MultiArraySink("/x", lambda _labels: None, 0)
+    with pytest.raises(BagError, match="layout changed"):
+        decode_spans(MULTI_ARRAY, buf, spans, "test", sink)
+    good = _MultiArraySink("/x", lambda _labels: None, 0)
+    keep = [0, 1, 3]
+    buf, spans = _chunk([blobs[k] for k in keep], [0] * len(keep))
+    decode_spans(MULTI_ARRAY, buf, spans, "test", good)
+    cols = good.finish()
+    assert cols.stamp_ns.tolist() == [12 * NS + 1, 13 * NS + 2, 14 * NS + 3]
+    assert cols.data.tolist() == [[0.0, 0.0], [1.0, 1.0], [3.0, 3.0]]
+
+
 def test_trajectory_without_points_keeps_nothing() -> None:
     blobs = [bytes(TS.serialize_cdr(trajectory(k * 1000, ["a"], []), JT)) for k in range(3)]
     buf, spans = _chunk(blobs, [0, 1, 2])

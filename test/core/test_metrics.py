@@ -80,6 +80,29 @@ def test_peak_saturation_and_chattering() -> None:
     assert flagged.saturated_fraction == (0.25,)
 
 
+def test_per_joint_reductions_match_a_sample_by_sample_reference() -> None:
+    """max after tf, peak and saturated fraction are per joint (a NaN in one joint stays in
+    it); the sample at exactly t0 + tf counts as after tf."""
+    rng = np.random.default_rng(7)
+    t = np.arange(400) * 0.01
+    e = rng.normal(size=(400, 3))
+    tau = rng.normal(scale=40.0, size=(400, 3))
+    e[350, 1] = np.nan
+    tau[20, 2] = np.nan
+    flags = (rng.random((400, 3)) < 0.3).astype(float)
+    m = _m(t, e, tau, tf=3.0, t0=0.5, saturated=flags)  # t0 + tf = 3.5 = t[350]
+    for j in range(3):
+        after = [abs(e[k, j]) for k in range(400) if t[k] >= 3.5]
+        want_after = math.nan if any(map(math.isnan, after)) else max(after)
+        peak = [abs(x) for x in tau[:, j]]
+        want_peak = math.nan if any(map(math.isnan, peak)) else max(peak)
+        for got, want in ((m.max_e1_after_tf[j], want_after), (m.peak_tau[j], want_peak)):
+            assert got == want or (math.isnan(got) and math.isnan(want)), (j, got, want)
+        assert m.saturated_fraction[j] == sum(flags[:, j] != 0) / 400
+    assert math.isnan(m.max_e1_after_tf[1]) and math.isnan(m.peak_tau[2])
+    assert not math.isnan(m.max_e1_after_tf[2]) and not math.isnan(m.peak_tau[1])
+
+
 def test_to_dict_is_json_safe() -> None:
     m = _m([0.0, 1.0], [[1.0], [1.0]], [[0.0], [0.0]], tf=5.0)
     d = m.to_dict()

@@ -400,9 +400,7 @@ class _Rows2D:
 
     __slots__ = ("buf", "offset", "step", "n", "length")
 
-    def __init__(
-        self, buf: NDArray[np.uint8], offset: int, step: int, n: int, length: int
-    ) -> None:
+    def __init__(self, buf: NDArray[np.uint8], offset: int, step: int, n: int, length: int) -> None:
         self.buf = buf
         self.offset = offset
         self.step = step
@@ -450,18 +448,30 @@ class _Rows2D:
         return every[:, offsets]
 
 
-def _matching(plan: _Plan, rows: _Rows2D) -> NDArray[np.bool_]:
-    """Rows whose structure bytes equal the plan's and whose stamp digits are decimal digits."""
+def _matching(plan: _Plan, rows: _Rows2D) -> tuple[NDArray[np.bool_], NDArray[np.uint8] | None]:
+    """Rows whose structure bytes equal the plan's and whose stamp digits are decimal digits,
+    and the rows' digit values (N, plan.digit_offs.size), valid in the matching rows (None
+    when the layout has no stamp digits)."""
+    # Each test is first made over the whole block (one flat reduction), and row by row only
+    # when some row fails it: a regular recording has no such row, and numpy's reduction
+    # along a short last axis costs 3-6x the flat one.
     words = rows.at(plan.word_code, plan.word_offs)
     np.bitwise_and(words, plan.word_mask, out=words)
-    ok = (words == plan.word_ref).all(axis=1)
-    if plan.digit_offs.size:
-        d = rows.at("u1", plan.digit_offs)
-        ok &= ((d >= 48) & (d <= 57)).all(axis=1)
-    return ok
+    same = words == plan.word_ref
+    ok = np.ones(rows.n, dtype=bool) if same.all() else same.all(axis=1)
+    if not plan.digit_offs.size:
+        return ok, None
+    d = rows.at("u1", plan.digit_offs)
+    np.subtract(d, np.uint8(48), out=d)  # '0'..'9' -> 0..9; any other byte wraps above 9
+    digit = d <= 9
+    if not digit.all():
+        ok &= digit.all(axis=1)
+    return ok, d
 
 
-def _extract(plan: _Plan, rows: _Rows2D) -> Arrays:
+def _extract(plan: _Plan, rows: _Rows2D, digits: NDArray[np.uint8] | None) -> Arrays:
+    """The value arrays of ``rows`` (all matching ``plan``); ``digits``: their digit values
+    from :func:`_matching`."""
     t = plan.t
     e = "<" if t.little else ">"
     out: Arrays = {}
@@ -473,10 +483,11 @@ def _extract(plan: _Plan, rows: _Rows2D) -> Arrays:
     for name, a, b in plan.float_split:
         out[name] = floats[:, a:b] if t.little else floats[:, a:b].astype(np.float64)
     if plan.digit_split:
-        digits = rows.at("u1", plan.digit_offs).astype(np.int64) - 48
+        assert digits is not None and digits.shape == (rows.n, plan.digit_offs.size)
+        values = digits.astype(np.int64)
         for name, a, b in plan.digit_split:
             width = b - a
-            out[name] = digits[:, a:b] @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
+            out[name] = values[:, a:b] @ (10 ** np.arange(width - 1, -1, -1, dtype=np.int64))
     return out
 
 
@@ -524,13 +535,14 @@ def decode_spans(
                 t = decode_message(msg_type, raw, where)
                 plan = _compile(t, raw, sink.select(t.meta))
                 plans[length] = plan
-            ok = _matching(plan, rows)
+            ok, digits = _matching(plan, rows)
             if ok.all():
-                sink(plan.t.meta, _extract(plan, rows), log_t)
+                sink(plan.t.meta, _extract(plan, rows, digits), log_t)
                 starts, log_t = starts[:0], log_t[:0]
                 break
             ok[0] = True
-            sink(plan.t.meta, _extract(plan, rows.take(ok)), log_t[ok])
+            kept = None if digits is None else digits[ok]
+            sink(plan.t.meta, _extract(plan, rows.take(ok), kept), log_t[ok])
             starts, log_t, rows = starts[~ok], log_t[~ok], rows.take(~ok)
         for a, lt in zip(starts.tolist(), log_t.tolist(), strict=True):
             t = decode_message(msg_type, buf[a : a + length].tobytes(), where)
@@ -624,7 +636,8 @@ class JointStateColumns:
     log_time : ndarray (N,) of int64
         Record log time [ns].
     position, velocity, effort : ndarray (N, n)
-        [rad], [rad/s], [N m]; NaN where a message left the field empty.
+        [rad], [rad/s], [N m]; NaN where a message left the field empty. Stored joint-major
+        (Fortran order) unless the rows had to be sorted; the values do not depend on it.
     """
 
     names: tuple[str, ...]
@@ -648,6 +661,10 @@ class _JointStateSink:
         self.topic = topic
         self.names: tuple[str, ...] | None = None
         self.rows = _Rows(capacity)
+        # Joint-major storage: the decoder's gathers come out joint-major, so each block is
+        # a contiguous copy per joint (a row-major column takes a transposing copy, 3-6x the
+        # time on 3.6 M rows). The values are the same; only the memory order differs.
+        self.rows.fortran.update(("position", "velocity", "effort"))
 
     def select(self, meta: Meta) -> dict[str, NDArray[np.intp]] | None:
         """Decode every float field."""
@@ -803,6 +820,13 @@ class TrajectoryColumns:
     window_stamp_ns: NDArray[np.int64]
 
 
+def _take_points(values: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Points ``idx`` (flat, row-major over windows x points) of (W, m, n) window values ->
+    (len(idx), n): what a boolean (W, m) mask selects, as one ``np.take`` along the points
+    (a 2-D boolean mask on the 3-D block costs 10-20x as much)."""
+    return np.take(values.reshape(-1, values.shape[-1]), idx, axis=0)
+
+
 class _TrajectorySink:
     """Collects windows as (header stamp, point stamps, p, v, a); trims on finish per batch."""
 
@@ -887,7 +911,9 @@ class _TrajectorySink:
         mask = (pts < nxt[:, None]) & (pts != _I64_MAX)
         if not final:
             mask[last] = False
-        self.kept.add(stamp=pts[mask], p=vals[0][mask], v=vals[1][mask], a=vals[2][mask])
+        idx = np.flatnonzero(mask)  # row-major: the order of ``pts[mask]``
+        p, v, a = (_take_points(x, idx) for x in vals)
+        self.kept.add(stamp=np.take(pts, idx), p=p, v=v, a=a)
         self.windows.append(head[:last] if not final else head)
         self.pending = []
         if not final:
@@ -915,8 +941,7 @@ class _TrajectorySink:
             return None
         pts = cols[2][:-1]
         idx = np.flatnonzero((pts < head[1:, None]) & (pts != _I64_MAX))  # row-major order
-        n = cols[3].shape[2]
-        kept = (pts.reshape(-1)[idx], *(c[:-1].reshape(-1, n)[idx] for c in cols[3:]))
+        kept = (np.take(pts, idx), *(_take_points(c[:-1], idx) for c in cols[3:]))
         last = tuple(c[-1:] for c in cols)
         return (tuple(n for n, _e, _w in items), head, kept, last)
 
@@ -946,9 +971,9 @@ class _TrajectorySink:
             _keep_names(self, names)
         if self.pending:
             c_head, _c_log, c_pts, *c_vals = self.pending[0]
-            mask = (c_pts < head[0]) & (c_pts != _I64_MAX)
-            c_p, c_v, c_a = (x[mask] for x in c_vals)
-            self.kept.add(stamp=c_pts[mask], p=c_p, v=c_v, a=c_a)
+            idx = np.flatnonzero((c_pts < head[0]) & (c_pts != _I64_MAX))
+            c_p, c_v, c_a = (_take_points(x, idx) for x in c_vals)
+            self.kept.add(stamp=np.take(c_pts, idx), p=c_p, v=c_v, a=c_a)
             self.windows.append(c_head)
         self.kept.add(stamp=kept[0], p=kept[1], v=kept[2], a=kept[3])
         self.windows.append(head[:-1])

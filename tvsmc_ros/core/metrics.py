@@ -219,6 +219,19 @@ def _zoh_square_integral(
     return np.einsum("i,ij,ij->j", overlap, tau[:-1], tau[:-1])
 
 
+# Per-column reductions: one strided 1-D reduction per joint. numpy's axis-0 reduction of a
+# C-ordered (N, 2) array runs about 8x slower on a long record (3.6 M samples: 147 vs 19 ms);
+# max, min and counts are exact, so the values are the same either way.
+def _column_max(a: NDArray[np.float64]) -> Floats:
+    """Maximum of every column of (N, n) ``a``, N >= 1 (NaN if the column holds one)."""
+    return tuple(float(a[:, j].max()) for j in range(a.shape[1]))
+
+
+def _column_peak(a: NDArray[np.float64]) -> Floats:
+    """max |a| of every column of (N, n) ``a``, N >= 1, as ``max(max a, -min a)``."""
+    return tuple(float(np.maximum(a[:, j].max(), -a[:, j].min())) for j in range(a.shape[1]))
+
+
 def _settle_times(
     t_w: NDArray[np.float64], abs_e: NDArray[np.float64], threshold: float, t0: float
 ) -> Floats:
@@ -311,8 +324,8 @@ def compute_metrics(
         e_at_tf = tuple(float(x) for x in np.abs(err[int(np.argmin(np.abs(tt - t_tf)))]))
     else:
         e_at_tf = nan_row
-    after = t_w >= t_tf
-    max_after = tuple(float(x) for x in e_w[after].max(axis=0)) if after.any() else nan_row
+    k_tf = int(np.searchsorted(t_w, t_tf, "left"))  # t_w increases: [k_tf:] is t >= t0 + tf
+    max_after = _column_max(e_w[k_tf:]) if k_tf < t_w.size else nan_row
     variation = np.zeros(n)
     for j in range(n):
         if t_w.size > 1:
@@ -326,10 +339,8 @@ def compute_metrics(
         else {x: nan_row for x in thr},
         e1_at_tf=e_at_tf,
         max_e1_after_tf=max_after,
-        peak_tau=tuple(float(x) for x in np.maximum(tau_w.max(axis=0), -tau_w.min(axis=0)))
-        if t_w.size
-        else nan_row,
-        saturated_fraction=tuple(float(x) for x in flags[in_w].mean(axis=0))
+        peak_tau=_column_peak(tau_w) if t_w.size else nan_row,
+        saturated_fraction=tuple(np.count_nonzero(flags[in_w, j]) / t_w.size for j in range(n))
         if t_w.size
         else nan_row,
         chattering_index=tuple(float(x) for x in variation / duration),
