@@ -35,6 +35,7 @@ EXTRAS = {
         "rosbags>=0.10",
         "mcap-ros2-support>=0.5",
         "hypothesis>=6.80",
+        "libfaketime>=3.0",
         "py-spy>=0.3",
         "ruff>=0.5",
         "colcon-core>=0.15",
