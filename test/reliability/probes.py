@@ -518,3 +518,69 @@ def stop_proc(proc: subprocess.Popen[Any], sig: int = signal.SIGINT, timeout: fl
         proc, time.monotonic(), timeout, lambda text: print(text, flush=True)
     )
     return -9999 if code is None else code
+
+
+# --- a graph of node processes with a probe (the fault tests) ---------------------------------
+
+
+@dataclass
+class Run:
+    """A graph of node processes and the probe watching it (the fault and clock-step tests)."""
+
+    params: Path
+    env: dict[str, str]
+    logs: Path
+    procs: dict[str, Any]
+    inj: Injector
+
+    def log(self, name: str) -> str:
+        return "".join(p.read_text(errors="replace") for p in sorted(self.logs.glob(f"{name}*")))
+
+    def all_logs(self) -> str:
+        return "\n".join(f"--- {n}\n{self.log(n)[-2500:]}" for n in self.procs)
+
+    def restart(self, name: str, tag: str) -> None:
+        self.procs[name] = start_node(name, self.params, self.env, self.logs, tag=tag)
+
+    def longest_state_gap(self, t0: int) -> int:
+        """The longest step between the probe's state stamps from ``t0`` on [ns] (its
+        subscription is reliable: a gap is time in which the plant published nothing)."""
+        stamps = sorted(t for t, *_ in self.inj.seen.states if t > t0)
+        return int(np.diff(np.array([t0, *stamps])).max()) if stamps else 0
+
+    def latest_state(self) -> int:
+        """The newest stamp seen anywhere (states, commands, diagnostics) after draining."""
+        self.inj.spin_for(0.1)
+        seen = self.inj.seen
+        stamps = [seen.states[-1][0] if seen.states else -1]
+        stamps += [t for t, _ in seen.commands[-5:] if t is not None]
+        stamps += [t for t, _ in seen.diags[-5:]]
+        return max(stamps)
+
+    def diags_after(self, t_ns: int) -> list[tuple[int, dict[str, np.ndarray]]]:
+        return [(t, r) for t, r in self.inj.seen.diags if t > t_ns]
+
+
+def start_graph(
+    tmp: Path, env: dict[str, str], overrides: dict, nodes: tuple[str, ...], probe: str
+) -> Run:
+    """Write the params file, make the probe, start ``nodes`` (logs under ``tmp/logs``)."""
+    from tvsmc_ros.graph import write_params
+
+    params = write_params(tmp / "params.yaml", overrides)
+    inj = Injector(probe)
+    procs = {n: start_node(n, params, env, tmp / "logs") for n in nodes}
+    return Run(params, env, tmp / "logs", procs, inj)
+
+
+def stop_graph(run: Run) -> dict[str, int]:
+    """Stop every node (SIGINT, then as :func:`stop_proc`) and the probe; the exit codes."""
+    codes = {n: stop_proc(p) for n, p in run.procs.items()}
+    run.inj.close()
+    return codes
+
+
+def assert_safe_commands(run: Run) -> None:
+    """Every command the probe saw was finite, of two joints and within the 50 N m limit."""
+    for _, tau in run.inj.seen.commands:
+        assert tau.shape == (2,) and np.isfinite(tau).all() and np.max(np.abs(tau)) <= 50.0

@@ -27,7 +27,7 @@ import pytest
 
 from tvsmc_ros.graph import realtime_overrides
 
-from .test_node_faults import Run, _safe_commands, _start, _stop
+from .probes import Run, assert_safe_commands, start_graph, stop_graph
 
 FAKETIME_SO = Path(libfaketime.__file__).parent / "vendor/libfaketime/src/libfaketime.so.1"
 """The library the libfaketime package ships (prebuilt for x86-64 glibc)."""
@@ -81,15 +81,15 @@ def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
     )
     ov = realtime_overrides(plant={"duration": 0.0}, controller={"tf": TF}, trajectory={})
     _check_preload(env, tmp)
-    run = _start(tmp, env, ov, ("trajectory", "controller", "plant"), "clock_step_probe")
+    run = start_graph(tmp, env, ov, ("trajectory", "controller", "plant"), "clock_step_probe")
     try:
         ok = run.inj.spin_until(lambda: _tracking(run.inj.seen.diags) is not None, 60.0)
         assert ok, "the realtime graph never tracked before any step\n" + run.all_logs()
         yield run, offset_file
     finally:
-        codes = _stop(run)
+        codes = stop_graph(run)
     assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
-    _safe_commands(run)
+    assert_safe_commands(run)
 
 
 def _tracking(rows: list[tuple[int, dict[str, np.ndarray]]]) -> int | None:

@@ -14,7 +14,6 @@ import re
 import signal
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +21,18 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from tvsmc_ros.graph import realtime_overrides, write_params
+from tvsmc_ros.graph import realtime_overrides
 
-from .probes import H_NS, Injector, start_node, stop_proc, tvsmc
+from .probes import (
+    H_NS,
+    Run,
+    assert_safe_commands,
+    start_graph,
+    start_node,
+    stop_graph,
+    stop_proc,
+    tvsmc,
+)
 
 COMMAND_TIMEOUT = 0.05
 STATE_TIMEOUT = 0.02
@@ -32,62 +40,6 @@ REFERENCE_TIMEOUT = 0.3
 STALL_S = 10.0
 """[wall s] longest wait for what the nodes publish after a SIGKILL (RELIABILITY.md D13: on a
 loaded machine the probe was seen to receive nothing for 0.5-1.5 s after a SIGKILL)."""
-
-
-@dataclass
-class Run:
-    params: Path
-    env: dict[str, str]
-    logs: Path
-    procs: dict[str, Any]
-    inj: Injector
-
-    def log(self, name: str) -> str:
-        return "".join(p.read_text(errors="replace") for p in sorted(self.logs.glob(f"{name}*")))
-
-    def all_logs(self) -> str:
-        return "\n".join(f"--- {n}\n{self.log(n)[-2500:]}" for n in self.procs)
-
-    def restart(self, name: str, tag: str) -> None:
-        self.procs[name] = start_node(name, self.params, self.env, self.logs, tag=tag)
-
-    def longest_state_gap(self, t0: int) -> int:
-        """The longest step between the probe's state stamps from ``t0`` on [ns] (its
-        subscription is reliable: a gap is time in which the plant published nothing)."""
-        stamps = sorted(t for t, *_ in self.inj.seen.states if t > t0)
-        return int(np.diff(np.array([t0, *stamps])).max()) if stamps else 0
-
-    def latest_state(self) -> int:
-        """The newest stamp seen anywhere (states, commands, diagnostics) after draining."""
-        self.inj.spin_for(0.1)
-        seen = self.inj.seen
-        stamps = [seen.states[-1][0] if seen.states else -1]
-        stamps += [t for t, _ in seen.commands[-5:] if t is not None]
-        stamps += [t for t, _ in seen.diags[-5:]]
-        return max(stamps)
-
-    def diags_after(self, t_ns: int) -> list[tuple[int, dict[str, np.ndarray]]]:
-        return [(t, r) for t, r in self.inj.seen.diags if t > t_ns]
-
-
-def _start(
-    tmp: Path, env: dict[str, str], overrides: dict, nodes: tuple[str, ...], probe: str
-) -> Run:
-    params = write_params(tmp / "params.yaml", overrides)
-    inj = Injector(probe)
-    procs = {n: start_node(n, params, env, tmp / "logs") for n in nodes}
-    return Run(params, env, tmp / "logs", procs, inj)
-
-
-def _stop(run: Run) -> dict[str, int]:
-    codes = {n: stop_proc(p) for n, p in run.procs.items()}
-    run.inj.close()
-    return codes
-
-
-def _safe_commands(run: Run) -> None:
-    for _, tau in run.inj.seen.commands:
-        assert tau.shape == (2,) and np.isfinite(tau).all() and np.max(np.abs(tau)) <= 50.0
 
 
 # --- realtime ---------------------------------------------------------------------------------
@@ -99,7 +51,7 @@ def rt(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
         plant={"duration": 0.0, "command_timeout": COMMAND_TIMEOUT},
         controller={"state_timeout": STATE_TIMEOUT, "reference_timeout": REFERENCE_TIMEOUT},
     )
-    run = _start(
+    run = start_graph(
         tmp_path_factory.mktemp("rt"),
         ros_env,
         ov,
@@ -111,9 +63,9 @@ def rt(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
         assert ok, run.all_logs()
         yield run
     finally:
-        codes = _stop(run)
+        codes = stop_graph(run)
     assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
-    _safe_commands(run)
+    assert_safe_commands(run)
     efforts = np.array([e for _, _, _, e in run.inj.seen.states])
     assert np.isfinite(efforts).all() and np.max(np.abs(efforts)) <= 50.0
 
@@ -165,12 +117,12 @@ class TestRealtime:
         # the loop is still catching up, after the overrun and before the trip)
         from tvsmc_ros.nodes.loop_diagnostics import ERROR
 
-        def after_stop() -> list:
+        def afterstop_graph() -> list:
             return rt.inj.seen.loop[loop_before:]
 
         def first(window: Callable[[Any], bool]) -> int | None:
             """Index of the first report after the stop whose window ``window`` accepts."""
-            return next((i for i, st in enumerate(after_stop()) if window(st)), None)
+            return next((i for i, st in enumerate(afterstop_graph()) if window(st)), None)
 
         def overrun_at() -> int | None:
             return first(
@@ -192,7 +144,7 @@ class TestRealtime:
             "window_worst_late_ms",
             "window_watchdog_trips",
         )
-        windows = [(st.level, *(st.value(k) for k in keys)) for st in after_stop()]
+        windows = [(st.level, *(st.value(k) for k in keys)) for st in afterstop_graph()]
         assert ok, (windows, rt.log("plant")[plant_before:][-3000:])
         assert tripped_at() in (overrun_at(), overrun_at() + 1), windows  # type: ignore[operator]
 
@@ -409,14 +361,14 @@ def lockstep_forever(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
         "plant": {"duration": 0.0, "resend_timeout": 0.2},
         "recorder": {"topics": TOPICS, "flush_period": 0.2, "chunk_size": 64 * 1024},
     }
-    run = _start(tmp, ros_env, ov, ("trajectory", "controller", "plant"), "rec_probe")
+    run = start_graph(tmp, ros_env, ov, ("trajectory", "controller", "plant"), "rec_probe")
     try:
         assert run.inj.spin_until(lambda: len(run.inj.seen.states) > 300, 60.0), run.all_logs()
         yield run
     finally:
-        codes = _stop(run)
+        codes = stop_graph(run)
     assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
-    _safe_commands(run)
+    assert_safe_commands(run)
 
 
 class TestLockstep:
