@@ -34,6 +34,26 @@ class Collected:
     diag_modes: dict[int, str] = field(default_factory=dict)
 
 
+WARMUP_PARAMETER = "test_probe_warmup_not_declared"
+"""A parameter no node declares: setting it is refused before any callback of the node."""
+
+
+def harmless_request(srv_type: Any) -> Any | None:
+    """A request to a service of ``srv_type`` that changes nothing on the node, or None.
+
+    The parameter services: a get of no names, a list, or a set of :data:`WARMUP_PARAMETER`,
+    which rclpy refuses as undeclared before it calls the node's parameter callbacks.
+    Other services (Trigger) have no such request.
+    """
+    if srv_type is GetParameters:
+        return GetParameters.Request(names=[])
+    if srv_type is ListParameters:
+        return ListParameters.Request()
+    if srv_type in (SetParameters, SetParametersAtomically):
+        return srv_type.Request(parameters=[parameter_msg(WARMUP_PARAMETER, True)])
+    return None
+
+
 class Probe:
     """A test-side node: collects /joint_states and /tvsmc/diagnostics, calls services."""
 
@@ -47,6 +67,7 @@ class Probe:
         self.node.create_subscription(
             Float64MultiArray, "/tvsmc/diagnostics", self._on_diag, STREAM_QOS
         )
+        self._clients: dict[str, Any] = {}
 
     def _on_state(self, msg: JointState) -> None:
         t = time_to_ns(msg.header.stamp)
@@ -69,15 +90,36 @@ class Probe:
         return cond()
 
     def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
-        """Call service ``name`` and return its response (fails the test on timeout)."""
+        """Call service ``name`` and return its response (fails the test on timeout).
+
+        One client per service, kept for the probe's life and warmed up before its first
+        request (:meth:`_client`): a fresh client's first response can be lost (D25).
+        """
+        client = self._client(srv_type, name, timeout)
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), f"{name} did not answer"
+        return future.result()
+
+    def _client(self, srv_type: Any, name: str, timeout: float) -> Any:
+        """The probe's client of ``name``; a new one is first sent a request without side
+        effects (:func:`harmless_request`), again every second, until one is answered, so
+        both directions are matched before a request that counts (D25: the service
+        answered a fresh client before it had matched the client's response reader, and
+        the answer was lost)."""
+        client = self._clients.get(name)
+        if client is not None:
+            return client
         client = self.node.create_client(srv_type, name)
-        try:
-            assert self.spin_until(client.service_is_ready, timeout), f"{name} not available"
-            future = client.call_async(request)
-            assert self.spin_until(future.done, timeout), f"{name} did not answer"
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        assert self.spin_until(client.service_is_ready, timeout), f"{name} not available"
+        warmup = harmless_request(srv_type)
+        deadline = time.monotonic() + timeout
+        while warmup is not None:
+            future = client.call_async(warmup)
+            if self.spin_until(future.done, 1.0):
+                break
+            assert time.monotonic() < deadline, f"{name} answered no harmless request"
+        self._clients[name] = client
+        return client
 
     def set_parameters(
         self, node: str, params: dict[str, Any], atomic: bool = False
@@ -105,6 +147,9 @@ class Probe:
         return list(resp.result.names)
 
     def close(self) -> None:
+        for client in self._clients.values():
+            self.node.destroy_client(client)
+        self._clients.clear()
         self.executor.remove_node(self.node)
         self.node.destroy_node()
 

@@ -17,10 +17,10 @@ from rosbags.highlevel import AnyReader
 CLI = [sys.executable, "-m", "tvsmc_ros.tools.cli", "run"]
 
 
-def _run(args: list[str], env: dict[str, str], timeout: float = 240.0
-         ) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], env=env, capture_output=True, text=True,
-                          timeout=timeout)
+def _run(
+    args: list[str], env: dict[str, str], timeout: float = 240.0
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], env=env, capture_output=True, text=True, timeout=timeout)
 
 
 def _counts(bag: Path) -> dict[str, int]:
@@ -52,8 +52,9 @@ def _leftovers(marker: Path) -> str:
 
 
 @pytest.fixture(scope="module")
-def lockstep_run(tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, str]
-                 ) -> tuple[Path, subprocess.CompletedProcess[str]]:
+def lockstep_run(
+    tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, str]
+) -> tuple[Path, subprocess.CompletedProcess[str]]:
     out = tmp_path_factory.mktemp("run") / "paper"
     res = _run(["--duration", "2.0", "--out", str(out)], ros_env)
     return out, res
@@ -68,7 +69,11 @@ def test_run_succeeds_and_writes_everything(lockstep_run: Run) -> None:
     assert (out / "bag" / "metadata.yaml").is_file()
     assert (out / "params.yaml").is_file()
     assert sorted(p.name for p in (out / "logs").iterdir()) == [
-        "controller.log", "plant.log", "recorder.log", "trajectory.log"]
+        "controller.log",
+        "plant.log",
+        "recorder.log",
+        "trajectory.log",
+    ]
     pngs = list((out / "plots").glob("*.png"))
     assert len(pngs) >= 4, pngs
     assert "IAE" in res.stdout
@@ -108,10 +113,12 @@ def test_report_meets_prescribed_time(lockstep_run: Run) -> None:
 
 
 def test_bad_options_exit_2_without_starting(tmp_path: Path, ros_env: dict[str, str]) -> None:
-    for args, needle in ((["--controller", "nope"], "--controller"),
-                         (["--tf", "-1"], "tf"),
-                         (["--duration", "nan"], "--duration"),
-                         (["--set", "controller"], "--set")):
+    for args, needle in (
+        (["--controller", "nope"], "--controller"),
+        (["--tf", "-1"], "tf"),
+        (["--duration", "nan"], "--duration"),
+        (["--set", "controller"], "--set"),
+    ):
         res = _run([*args, "--out", str(tmp_path / "x")], ros_env, timeout=60)
         assert res.returncode == 2, (args, res.stderr)
         assert needle in res.stderr
@@ -122,25 +129,34 @@ def test_bad_options_exit_2_without_starting(tmp_path: Path, ros_env: dict[str, 
 
 def test_failing_node_gives_clear_error(tmp_path: Path, ros_env: dict[str, str]) -> None:
     out = tmp_path / "fail"
-    res = _run(["--duration", "1", "--out", str(out), "--set", "controller.rho=2.0"], ros_env,
-               timeout=120)
+    res = _run(
+        ["--duration", "1", "--out", str(out), "--set", "controller.rho=2.0"], ros_env, timeout=120
+    )
     assert res.returncode == 1
     assert "controller" in res.stderr and "rho" in res.stderr, res.stderr
     assert _leftovers(out) == ""
 
 
-def test_ctrl_c_stops_every_child_and_finishes_the_bag(tmp_path: Path, ros_env: dict[str, str]
-                                                        ) -> None:
+def test_ctrl_c_stops_every_child_and_finishes_the_bag(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen([*CLI, "--duration", "600", "--out", str(out), "--no-plots"],
-                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [*CLI, "--duration", "600", "--out", str(out), "--no-plots"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 90
     mcap = out / "bag"
     while time.monotonic() < deadline:
         plant_log = out / "logs" / "plant.log"
-        if list(mcap.glob("*.mcap")) and plant_log.exists() and \
-                "step 0" in plant_log.read_text(errors="replace"):
+        if (
+            list(mcap.glob("*.mcap"))
+            and plant_log.exists()
+            and "step 0" in plant_log.read_text(errors="replace")
+        ):
             break
         time.sleep(0.5)
     time.sleep(2.0)
@@ -175,3 +191,62 @@ def test_a_slow_teardown_gives_a_warning_that_names_the_log(ros_env, tmp_path) -
     assert len(warnings) == 1, warnings
     assert "controller:" in warnings[0] and str(tmp_path / "controller.log") in warnings[0]
     assert _teardown_warnings(graph, {"controller": 3}) == []  # a failure: _stop_failure's
+
+
+SLOW_FIRST_START = r"""
+import time
+
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from std_srvs.srv import Trigger
+
+rclpy.init()
+node = rclpy.create_node("plant")
+count = [0]
+
+
+def on_start(request, response):
+    count[0] += 1
+    k = count[0]
+    print(f"request {k}", flush=True)
+    if k == 1:
+        time.sleep(3.0)  # the first answer comes after the caller's resend: as if lost
+    response.success, response.message = True, f"answer {k}"
+    return response
+
+
+node.create_service(Trigger, "/plant/start", on_start, callback_group=ReentrantCallbackGroup())
+executor = MultiThreadedExecutor(num_threads=2)
+executor.add_node(node)
+print("ready", flush=True)
+try:
+    executor.spin()
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+
+
+def test_plant_start_is_sent_again_until_one_is_answered(ros_env: dict[str, str]) -> None:
+    """D25: a real /plant/start server (its own process) that answers the first request only
+    after 3 s; tvsmc run's monitor sends the request again after ``resend`` and goes on at
+    the first answer, the second request's."""
+    from tvsmc_ros.tools.run import _Monitor
+
+    server = subprocess.Popen(
+        [sys.executable, "-c", SLOW_FIRST_START], env=ros_env, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert server.stdout is not None and server.stdout.readline().strip() == "ready"
+        monitor = _Monitor(realtime=False)
+        try:
+            t0 = time.monotonic()
+            monitor.start_plant(timeout=20.0, resend=0.5)
+            took = time.monotonic() - t0
+        finally:
+            monitor.close()
+    finally:
+        server.send_signal(signal.SIGINT)
+        out, _ = server.communicate(timeout=15)
+    assert "request 2" in out, out
+    assert took < 2.5, f"start took {took:.2f} s: it waited for the first request's answer"

@@ -54,6 +54,10 @@ def experiment_topics(realtime: bool) -> tuple[str, ...]:
 START_ORDER = ("recorder", "trajectory", "controller", "plant")
 
 
+START_RESEND_S = 1.0
+"""[wall s] ``tvsmc run`` sends ``/plant/start`` again after this long without an answer."""
+
+
 class RunError(RuntimeError):
     """The experiment failed (a node died, timed out, or its output is unusable)."""
 
@@ -202,16 +206,31 @@ class _Monitor:
                 return False
         return True
 
-    def start_plant(self, timeout: float) -> None:
+    def start_plant(self, timeout: float, resend: float = START_RESEND_S) -> None:
+        """Call ``/plant/start`` [timeouts in wall s]; the request is sent again every
+        ``resend`` s until one is answered (D25: a new client's first answer can be lost;
+        the call is idempotent). A later request answered "already finished" means an
+        earlier one, whose answer was lost, started the run."""
         if not self._start.wait_for_service(timeout_sec=timeout):
             raise RunError("the plant's /plant/start service did not appear")
-        future = self._start.call_async(self._trigger.Request())
         deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
+        futures: list[Any] = []
+        next_send = time.monotonic()
+        while time.monotonic() < deadline:
+            if time.monotonic() >= next_send:
+                futures.append(self._start.call_async(self._trigger.Request()))
+                next_send = time.monotonic() + resend
             self.spin(0.05)
-        result = future.result() if future.done() else None
-        if result is None or not result.success:
-            raise RunError(f"the plant refused to start: {getattr(result, 'message', 'timeout')}")
+            for k, future in enumerate(futures):
+                result = future.result() if future.done() else None
+                if result is None:
+                    continue
+                if result.success or (k > 0 and "already finished" in result.message):
+                    return
+                raise RunError(f"the plant refused to start: {result.message}")
+        raise RunError(
+            f"the plant did not answer /plant/start in {timeout:g} s ({len(futures)} requests)"
+        )
 
     def close(self) -> None:
         self.executor.shutdown()
