@@ -65,8 +65,9 @@ class Loop:
         q = q + offset
         names = NAMES[::-1] if reverse else NAMES
         cols = slice(None, None, -1) if reverse else slice(None)
-        self.inj.ref_pub.publish(reference_msg(k0 * H_NS, names, q[:, cols], dq[:, cols],
-                                               ddq[:, cols]))
+        self.inj.ref_pub.publish(
+            reference_msg(k0 * H_NS, names, q[:, cols], dq[:, cols], ddq[:, cols])
+        )
         self.inj.spin_for(0.3)  # the reference is latched; give it time to arrive
         for i in range(points):
             self.ref[(k0 + i) * H_NS] = (q[i], dq[i], ddq[i])
@@ -361,6 +362,17 @@ def _efforts_after(inj: Injector, t_ns: int) -> list[np.ndarray]:
     return [e for t, _, _, e in inj.seen.states if t > t_ns]
 
 
+def _states_until(inj: Injector, t_ns: int, timeout: float = 10.0) -> list[np.ndarray]:
+    """Spin until the probe has a state stamped at or after ``t_ns`` [plant ns]; the efforts
+    of the states after the one latest when called. Waits by the plant's stamps, not by wall
+    time: the machine was seen to stall the plant's loop for 335 ms (D13)."""
+    after = _latest(inj)
+    assert inj.spin_until(lambda: _latest(inj) >= t_ns, timeout), (
+        f"no state stamped >= {t_ns} ns in {timeout} s (latest {_latest(inj)})"
+    )
+    return _efforts_after(inj, after)
+
+
 BAD_COMMANDS = [
     ("too_long", lambda t: command_msg(t, [1.0, 2.0, 3.0])),
     ("too_short", lambda t: command_msg(t, [1.0])),
@@ -378,7 +390,7 @@ def test_plant_refuses_malformed_command(rt_plant, make) -> None:
     refused_before = log.read_text().count("command refused")
     t = _latest(inj)
     inj.cmd_pub.publish(make(t))
-    inj.spin_for(0.15)
+    _states_until(inj, t + 150 * H_NS)
     after = _efforts_after(inj, t)
     assert after, "the plant stopped publishing"
     assert all(np.array_equal(e, [0.0, 0.0]) for e in after), "a malformed command was applied"
@@ -395,7 +407,7 @@ def test_plant_clips_an_over_limit_command(rt_plant) -> None:
     assert inj.spin_until(
         lambda: any(np.array_equal(e, [50.0, -50.0]) for e in _efforts_after(inj, t)), 3.0
     ), "the over-limit command was not applied clipped to ±50 N m"
-    inj.spin_for(0.6)  # and dropped to zero once stale
+    _states_until(inj, t + 600 * H_NS)  # and dropped to zero once stale
     assert np.array_equal(inj.seen.states[-1][3], [0.0, 0.0])
 
 
@@ -404,8 +416,9 @@ def test_plant_stale_command_is_not_applied(rt_plant) -> None:
     proc, inj, _ = rt_plant
     t = _latest(inj)
     inj.cmd_pub.publish(command_msg(t - 1000 * H_NS, [9.0, 9.0]))
-    inj.spin_for(0.2)
-    assert all(np.array_equal(e, [0.0, 0.0]) for e in _efforts_after(inj, t))
+    _states_until(inj, t + 200 * H_NS)
+    after = _efforts_after(inj, t)
+    assert after and all(np.array_equal(e, [0.0, 0.0]) for e in after)
 
 
 def test_plant_future_stamped_command_does_not_hold_forever(rt_plant) -> None:
@@ -414,7 +427,7 @@ def test_plant_future_stamped_command_does_not_hold_forever(rt_plant) -> None:
     proc, inj, _ = rt_plant
     t = _latest(inj)
     inj.cmd_pub.publish(command_msg(t + 1000 * 10**9, [7.0, 7.0]))
-    inj.spin_for(0.6)
+    _states_until(inj, t + 600 * H_NS)
     late = _efforts_after(inj, t + 400 * H_NS)
     assert late and all(np.array_equal(e, [0.0, 0.0]) for e in late), (
         "the future-stamped command was still applied 400 ms later (command_timeout 0.3 s)"
