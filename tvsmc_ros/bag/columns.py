@@ -378,18 +378,6 @@ def _compile(t: Template, raw: bytes, select: dict[str, NDArray[np.intp]] | None
     )
 
 
-def _fits(plan: _Plan, row: NDArray[np.uint8]) -> bool:
-    """Whether a message has the plan's structure bytes and valid stamp digits."""
-    if row.size != plan.raw.size:
-        return False
-    if not np.array_equal(row[plan.struct_idx], plan.raw[plan.struct_idx]):
-        return False
-    return all(
-        bool(np.all((row[o : o + w] >= 48) & (row[o : o + w] <= 57)))
-        for o, w in plan.t.digits.values()
-    )
-
-
 class _Rows2D:
     """N messages of one length L in a byte buffer: row i is ``buf[offset + i*step :][:L]``.
 
@@ -529,13 +517,18 @@ def decode_spans(
         for _ in range(_TEMPLATE_ROUNDS):
             if rows.n == 0:
                 break
+            # The cached layout of this length, if row 0 has it (the check of every row tells);
+            # else row 0's own layout, which row 0 matches by construction.
             plan = plans.get(length)
-            if not isinstance(plan, _Plan) or not _fits(plan, rows.row(0)):
+            found = _matching(plan, rows) if isinstance(plan, _Plan) else None
+            if found is None or not found[0][0]:
                 raw = rows.row(0).tobytes()
                 t = decode_message(msg_type, raw, where)
                 plan = _compile(t, raw, sink.select(t.meta))
                 plans[length] = plan
-            ok, digits = _matching(plan, rows)
+                found = _matching(plan, rows)
+            assert isinstance(plan, _Plan)
+            ok, digits = found
             if ok.all():
                 sink(plan.t.meta, _extract(plan, rows, digits), log_t)
                 starts, log_t = starts[:0], log_t[:0]
