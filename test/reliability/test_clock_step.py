@@ -79,7 +79,7 @@ def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
         # late (66 without libfaketime, 188 with this set)
         FAKETIME_FORCE_MONOTONIC_FIX="0",
     )
-    ov = realtime_overrides(plant={"duration": 0.0}, controller={"tf": TF}, trajectory={})
+    ov = realtime_overrides(plant={"duration": 0.0}, controller={"tf": TF})
     _check_preload(env, tmp)
     run = start_graph(tmp, env, ov, ("trajectory", "controller", "plant"), "clock_step_probe")
     try:
@@ -116,11 +116,11 @@ def _after_jump(seq: list, start: int, min_ms: float) -> int | None:
     return start + int(hit[0]) + 1 if hit.size else None
 
 
-def _step(run: Run, offset_file: Path, seconds: float, expect_ms: float) -> tuple[int, int]:
+def _step(run: Run, offset_file: Path, seconds: float, expect_ms: float) -> int:
     """Move the nodes' system clock to ``seconds`` from the real one and wait until the plant
-    reports the move (``expect_ms`` ± 5 ms) and the probe has states and diagnostics from
-    after it. Returns the indexes of the first state and the first diagnostics row after the
-    jump (arrival order)."""
+    reports the move (``expect_ms`` ± 5 ms) and the probe has states (which jumped by it) and
+    diagnostics from after it. Returns the index of the first diagnostics row after the jump
+    (arrival order)."""
     plant_before = len(run.log("plant"))
     n_states, n_diags = len(run.inj.seen.states), len(run.inj.seen.diags)
     _offset(offset_file, seconds)
@@ -136,18 +136,18 @@ def _step(run: Run, offset_file: Path, seconds: float, expect_ms: float) -> tupl
     )
     moved = [float(x) for x in found]
     assert len(moved) == 1 and abs(moved[0] - expect_ms) <= 5.0, (moved, expect_ms)
-    half = 0.8 * expect_ms
+    jumped = 0.8 * expect_ms  # a step between stamps this large is the clock's
     seen = run.inj.seen
-    assert run.inj.spin_until(lambda: _after_jump(seen.states, n_states, half) is not None, 10.0)
-    i_state = _after_jump(seen.states, n_states, half)
+    assert run.inj.spin_until(lambda: _after_jump(seen.states, n_states, jumped) is not None, 10.0)
+    i_state = _after_jump(seen.states, n_states, jumped)
     assert i_state is not None
     jump = (seen.states[i_state][0] - seen.states[i_state - 1][0]) / 1e6
     assert abs(jump - expect_ms) <= 10.0, f"state stamps jumped {jump:+.1f} ms, not {expect_ms:+}"
-    ok = run.inj.spin_until(lambda: _after_jump(seen.diags, n_diags, half) is not None, 15.0)
+    ok = run.inj.spin_until(lambda: _after_jump(seen.diags, n_diags, jumped) is not None, 15.0)
     assert ok, f"no diagnostics after the {expect_ms:+.0f} ms step\n" + run.all_logs()
-    i_diag = _after_jump(seen.diags, n_diags, half)
+    i_diag = _after_jump(seen.diags, n_diags, jumped)
     assert i_diag is not None
-    return i_state, i_diag
+    return i_diag
 
 
 def _tracks_again(run: Run, i_diag: int, what: str) -> int:
@@ -171,7 +171,7 @@ def _tracks_again(run: Run, i_diag: int, what: str) -> int:
 
 def test_forward_step_moves_the_stamps_and_the_graph_tracks_again(stepped) -> None:
     run, offset_file = stepped
-    _i_state, i_diag = _step(run, offset_file, 0.3, 300.0)
+    i_diag = _step(run, offset_file, 0.3, 300.0)
     back_in = _tracks_again(run, i_diag, "a 300 ms forward step") / 1e9
     # each node takes up the new offset on its own within 2 s (libfaketime's cache); a real
     # step moves them all at once. After that, one re-arm and tf.
@@ -181,7 +181,7 @@ def test_forward_step_moves_the_stamps_and_the_graph_tracks_again(stepped) -> No
 def test_backward_step_is_followed_and_the_controller_rearms(stepped) -> None:
     run, offset_file = stepped
     controller_before = len(run.log("controller"))
-    _i_state, i_diag = _step(run, offset_file, -0.04, -340.0)
+    i_diag = _step(run, offset_file, -0.04, -340.0)
     back_in = _tracks_again(run, i_diag, "a 340 ms backward step") / 1e9
     assert back_in <= TF + 3.0, f"tracking back {back_in:.2f} s after the first row past the step"
     log = run.log("controller")[controller_before:]

@@ -362,15 +362,13 @@ def _efforts_after(inj: Injector, t_ns: int) -> list[np.ndarray]:
     return [e for t, _, _, e in inj.seen.states if t > t_ns]
 
 
-def _states_until(inj: Injector, t_ns: int, timeout: float = 10.0) -> list[np.ndarray]:
-    """Spin until the probe has a state stamped at or after ``t_ns`` [plant ns]; the efforts
-    of the states after the one latest when called. Waits by the plant's stamps, not by wall
-    time: the machine was seen to stall the plant's loop for 335 ms (D13)."""
-    after = _latest(inj)
+def _wait_for_state_at(inj: Injector, t_ns: int, timeout: float = 10.0) -> None:
+    """Spin until the probe has a state stamped at or after ``t_ns`` [plant ns]. Waits by the
+    plant's stamps, not by wall time: the machine was seen to stall the plant's loop for
+    335 ms (D13)."""
     assert inj.spin_until(lambda: _latest(inj) >= t_ns, timeout), (
         f"no state stamped >= {t_ns} ns in {timeout} s (latest {_latest(inj)})"
     )
-    return _efforts_after(inj, after)
 
 
 BAD_COMMANDS = [
@@ -390,7 +388,7 @@ def test_plant_refuses_malformed_command(rt_plant, make) -> None:
     refused_before = log.read_text().count("command refused")
     t = _latest(inj)
     inj.cmd_pub.publish(make(t))
-    _states_until(inj, t + 150 * H_NS)
+    _wait_for_state_at(inj, t + 150 * H_NS)
     after = _efforts_after(inj, t)
     assert after, "the plant stopped publishing"
     assert all(np.array_equal(e, [0.0, 0.0]) for e in after), "a malformed command was applied"
@@ -407,7 +405,7 @@ def test_plant_clips_an_over_limit_command(rt_plant) -> None:
     assert inj.spin_until(
         lambda: any(np.array_equal(e, [50.0, -50.0]) for e in _efforts_after(inj, t)), 3.0
     ), "the over-limit command was not applied clipped to ±50 N m"
-    _states_until(inj, t + 600 * H_NS)  # and dropped to zero once stale
+    _wait_for_state_at(inj, t + 600 * H_NS)  # and dropped to zero once stale
     assert np.array_equal(inj.seen.states[-1][3], [0.0, 0.0])
 
 
@@ -416,7 +414,7 @@ def test_plant_stale_command_is_not_applied(rt_plant) -> None:
     proc, inj, _ = rt_plant
     t = _latest(inj)
     inj.cmd_pub.publish(command_msg(t - 1000 * H_NS, [9.0, 9.0]))
-    _states_until(inj, t + 200 * H_NS)
+    _wait_for_state_at(inj, t + 200 * H_NS)
     after = _efforts_after(inj, t)
     assert after and all(np.array_equal(e, [0.0, 0.0]) for e in after)
 
@@ -427,7 +425,7 @@ def test_plant_future_stamped_command_does_not_hold_forever(rt_plant) -> None:
     proc, inj, _ = rt_plant
     t = _latest(inj)
     inj.cmd_pub.publish(command_msg(t + 1000 * 10**9, [7.0, 7.0]))
-    _states_until(inj, t + 600 * H_NS)
+    _wait_for_state_at(inj, t + 600 * H_NS)
     late = _efforts_after(inj, t + 400 * H_NS)
     assert late and all(np.array_equal(e, [0.0, 0.0]) for e in late), (
         "the future-stamped command was still applied 400 ms later (command_timeout 0.3 s)"
