@@ -1,14 +1,31 @@
 """Realtime mode at 1 kHz: achieved control rate and period error vs a bare rclpy timer.
 
-Both are measured the same way in this process, by the arrival times of their messages:
-  - the graph (plant, trajectory, controller in realtime): /effort_controller/commands (the
-    control rate) and /joint_states (the plant loop);
-  - baseline: a child process with a bare ``create_timer(0.001)`` publishing a
-    Float64MultiArray, spun by the same executor the nodes use (EventsExecutor, spin_once loop).
-Prints rate (vs 1000 Hz nominal) and |period - 1 ms| p50/p99/max for both, and the ratios
-(targets: rate within 0.5 % of nominal; p99 no worse than the bare timer's).
+The bare timer: a child process with a bare ``create_timer(0.001)`` publishing a
+Float64MultiArray, spun by the executor the nodes use (EventsExecutor, spin_once loop). The
+graph: plant, trajectory and controller in realtime. Each is measured in its own phase of a
+round, by a reader in this process, in two ways:
 
-Usage: python bench/bench_realtime.py [--seconds 5] [--repeat N]
+* publish instants: each message's DDS source timestamp (set by the writer when it publishes),
+  so the period error is the publishing loop's own, not that of this reader's wake-ups (which
+  on 2 cores shared with 3 node processes add about 0.5 ms at p99 to every arrival);
+* arrival times in this process (what earlier versions of this script reported), for
+  comparison.
+
+What is compared with the bare timer (the targets of issue 3):
+
+* period error: the plant loop's states (the loop that samples the arm and applies the
+  torque: the sampled-data loop's period is its period), publish instants; p99 no worse than
+  the bare timer's;
+* achieved control rate: the control periods per second integrated with the command that
+  answers their own sample (on time, :mod:`tvsmc_ros.core.loop_health`), counted by the plant
+  and read from its ``/diagnostics``; within 0.5 % of nominal. A command that comes late, or
+  never, leaves its period under the previous command: it does not count.
+
+The controller's commands are shown too (publish instants and arrivals): their period error
+is the plant's plus the controller's varying latency, which the plant's loop absorbs as long
+as the answer comes before the next period (then the period is on time).
+
+Usage: python bench/bench_realtime.py [--seconds 5] [--repeat N] [--priority P]
 (DDS on localhost, ROS_DOMAIN_ID 218 unless set)
 """
 
@@ -21,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -34,11 +52,14 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from baseline import spin_bare  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from tvsmc_ros.graph import Graph, realtime_overrides, write_params  # noqa: E402
-from tvsmc_ros.nodes.common import STREAM_QOS, make_executor  # noqa: E402
+from tvsmc_ros.nodes.common import STREAM_QOS  # noqa: E402
+from tvsmc_ros.nodes.loop_diagnostics import STATUS_NAME, decode_diagnostic_array  # noqa: E402
 
 TIMER_TOPIC = "/bench/timer"
 PERIOD = 1e-3
@@ -53,21 +74,48 @@ def timer_child() -> int:
     return spin_bare(node)
 
 
-def arrivals(
+#: The reader's subscriptions: best effort (no acknowledgements to load the writers), deep
+#: enough that a late wake-up of this process loses nothing.
+READER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+
+@dataclass
+class Received:
+    """What the reader took of one topic: arrival times [s, monotonic], publish instants
+    [s, system clock: DDS source timestamps] and the serialized messages."""
+
+    arrival: list[float]
+    source: list[float]
+    data: list[bytes]
+
+
+def receive(
     node: rclpy.node.Node, topics: dict[str, type], seconds: float, warmup: float = 1.0
-) -> dict[str, np.ndarray]:
-    """Arrival times [s] per topic over ``seconds``, from ``warmup`` after the first message."""
-    times: dict[str, list[float]] = {t: [] for t in topics}
+) -> dict[str, Received]:
+    """What arrived on each topic over ``seconds``, from ``warmup`` after the first message.
+
+    Spun by a SingleThreadedExecutor: rclpy's EventsExecutor refuses callbacks that take the
+    message info (a SystemError), and the source timestamps do not depend on how fast this
+    reader is woken."""
+    got = {t: Received([], [], []) for t in topics}
+
+    def callback(rec: Received):  # noqa: ANN202
+        def on_message(data: bytes, info: dict) -> None:
+            rec.arrival.append(time.monotonic())
+            rec.source.append(info["source_timestamp"] / 1e9)
+            rec.data.append(data)
+
+        return on_message
+
     subs = [
-        node.create_subscription(
-            cls, topic, lambda m, tt=times[topic]: tt.append(time.monotonic()), STREAM_QOS, raw=True
-        )
+        node.create_subscription(cls, topic, callback(got[topic]), READER_QOS, raw=True)
         for topic, cls in topics.items()
     ]
-    executor = make_executor()
+    executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
     end = time.monotonic() + 60.0
-    while not all(times.values()) and time.monotonic() < end:
+    while not all(r.arrival for r in got.values()) and time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)
     start = time.monotonic() + warmup
     stop = start + seconds
@@ -77,10 +125,27 @@ def arrivals(
     for sub in subs:
         node.destroy_subscription(sub)
     out = {}
-    for topic, tt in times.items():
-        t = np.array(tt)
-        out[topic] = t[(t >= start) & (t < stop)]
+    for topic, rec in got.items():
+        keep = [i for i, t in enumerate(rec.arrival) if start <= t < stop]
+        pick = [[seq[i] for i in keep] for seq in (rec.arrival, rec.source, rec.data)]
+        out[topic] = Received(*pick)
     return out
+
+
+def on_time_share(reports: list[bytes]) -> tuple[float, int]:
+    """(share of the periods on time, periods) between the first and the last of the plant's
+    ``/diagnostics`` reports (run totals, one report a second)."""
+    totals = []
+    for data in reports:
+        for status in decode_diagnostic_array(data)[1]:
+            if status.name == STATUS_NAME:
+                totals.append(
+                    (int(status.value("periods") or 0), int(status.value("on_time_periods") or 0))
+                )
+    if len(totals) < 2:
+        raise SystemExit("fewer than 2 /diagnostics reports of the plant loop in the window")
+    periods = totals[-1][0] - totals[0][0]
+    return (totals[-1][1] - totals[0][1]) / periods, periods
 
 
 def stats(t: np.ndarray) -> dict[str, float]:
@@ -97,16 +162,16 @@ def stats(t: np.ndarray) -> dict[str, float]:
 
 def show(name: str, s: dict[str, float]) -> None:
     print(
-        f"{name:<22} rate {s['rate']:8.1f} Hz ({s['rate'] / 1000.0 - 1.0:+.2%} of nominal) | "
-        f"|period error| p50 {s['p50']:.3f} ms  p99 {s['p99']:.3f} ms  max {s['max']:.3f} ms"
+        f"  {name:<34} rate {s['rate']:7.1f} Hz ({s['rate'] / 1000.0 - 1.0:+.2%}) | "
+        f"|period error| p50 {s['p50']:.3f}  p99 {s['p99']:.3f}  max {s['max']:.3f} ms"
     )
 
 
-def one_round(node: rclpy.node.Node, seconds: float, priority: int) -> dict[str, dict[str, float]]:
-    """The bare timer, then the graph, measured the same way: their stats by name."""
+def one_round(node: rclpy.node.Node, seconds: float, priority: int) -> dict[str, object]:
+    """The bare timer, then the graph, measured the same way: their figures by name."""
     child = subprocess.Popen([sys.executable, __file__, "--timer-child"], env=dict(os.environ))
     try:
-        bare = stats(arrivals(node, {TIMER_TOPIC: Float64MultiArray}, seconds)[TIMER_TOPIC])
+        bare = receive(node, {TIMER_TOPIC: Float64MultiArray}, seconds)[TIMER_TOPIC]
     finally:
         child.send_signal(2)
         child.wait(10)
@@ -120,18 +185,56 @@ def one_round(node: rclpy.node.Node, seconds: float, priority: int) -> dict[str,
         )
         graph = Graph(params, log_dir=tmp).start()
         try:
-            got = arrivals(
+            got = receive(
                 node,
-                {"/effort_controller/commands": Float64MultiArray, "/joint_states": JointState},
+                {
+                    "/effort_controller/commands": Float64MultiArray,
+                    "/joint_states": JointState,
+                    DIAGNOSTICS_TOPIC: DiagnosticArray,
+                },
                 seconds,
             )
         finally:
             graph.stop()
+    states, commands = got["/joint_states"], got["/effort_controller/commands"]
+    share, periods = on_time_share(got[DIAGNOSTICS_TOPIC].data)
     return {
-        "bare create_timer": bare,
-        "graph plant states": stats(got["/joint_states"]),
-        "graph commands": stats(got["/effort_controller/commands"]),
+        "bare": stats(np.array(bare.source)),
+        "bare_arrival": stats(np.array(bare.arrival)),
+        "states": stats(np.array(states.source)),
+        "states_arrival": stats(np.array(states.arrival)),
+        "commands": stats(np.array(commands.source)),
+        "commands_arrival": stats(np.array(commands.arrival)),
+        "on_time": share,
+        "periods": periods,
     }
+
+
+def report(r: dict) -> tuple[float, float]:
+    """Print one round; (control rate error, p99 ratio) against the targets."""
+    print(" publish instants (DDS source timestamps):")
+    show("bare create_timer", r["bare"])
+    show("graph: plant loop (states)", r["states"])
+    show("graph: controller (commands)", r["commands"])
+    print(" arrivals in this process:")
+    show("bare create_timer", r["bare_arrival"])
+    show("graph: plant loop (states)", r["states_arrival"])
+    show("graph: controller (commands)", r["commands_arrival"])
+    rate = 1000.0 * r["on_time"]
+    err = abs(r["on_time"] - 1.0)
+    ratio = r["states"]["p99"] / r["bare"]["p99"]
+    print(
+        f" achieved control rate (periods on time, plant's /diagnostics, {r['periods']} "
+        f"periods): {rate:.1f} Hz, error {err:.2%} (target <= 0.5 %); commands published "
+        f"{r['commands']['rate']:.1f} Hz; bare timer ticks {r['bare']['rate']:.1f} Hz"
+    )
+    print(
+        f" p99 period error, plant loop / bare timer: {ratio:.2f} (target <= 1.0); commands / "
+        f"bare timer {r['commands']['p99'] / r['bare']['p99']:.2f}; arrivals: states "
+        f"{r['states_arrival']['p99'] / r['bare_arrival']['p99']:.2f}, commands "
+        f"{r['commands_arrival']['p99'] / r['bare_arrival']['p99']:.2f}"
+    )
+    return err, ratio
 
 
 def main() -> int:
@@ -150,28 +253,18 @@ def main() -> int:
         return timer_child()
     rclpy.init()
     node = rclpy.create_node("bench_realtime")
-    rounds = []
+    results = []
     for i in range(args.repeat):
-        r = one_round(node, args.seconds, args.priority)
-        rounds.append(r)
-        if args.repeat > 1:
-            print(f"round {i + 1}:", flush=True)
-        for name, st in r.items():
-            show(name, st)
-        ctl, bare = r["graph commands"], r["bare create_timer"]
-        print(
-            f"rate error: graph {abs(ctl['rate'] / 1000.0 - 1.0):.2%} (target <= 0.5 %), "
-            f"bare timer {abs(bare['rate'] / 1000.0 - 1.0):.2%}"
-        )
-        print(f"p99 ratio graph / bare timer: {ctl['p99'] / bare['p99']:.2f} (target <= 1.0)")
+        print(f"round {i + 1} (priority {args.priority}):", flush=True)
+        results.append(report(one_round(node, args.seconds, args.priority)))
     node.destroy_node()
     rclpy.try_shutdown()
     if args.repeat > 1:
-        err = [abs(r["graph commands"]["rate"] / 1000.0 - 1.0) for r in rounds]
-        ratio = [r["graph commands"]["p99"] / r["bare create_timer"]["p99"] for r in rounds]
-        both = sum(e <= 0.005 and q <= 1.0 for e, q in zip(err, ratio, strict=True))
+        err = [e for e, _ in results]
+        ratio = [q for _, q in results]
+        both = sum(e <= 0.005 and q <= 1.0 for e, q in results)
         print(
-            f"over {len(rounds)} rounds: graph rate error median {statistics.median(err):.2%} "
+            f"over {len(results)} rounds: control rate error median {statistics.median(err):.2%} "
             f"(<= 0.5 % in {sum(e <= 0.005 for e in err)}), p99 ratio median "
             f"{statistics.median(ratio):.2f} (<= 1.0 in {sum(q <= 1.0 for q in ratio)}), "
             f"both targets in {both}"

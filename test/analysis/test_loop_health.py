@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -36,8 +37,9 @@ TOTALS = [
      "watchdog_trips": "0", "unactuated_ms": "0"},
     {"periods": "2000", "overruns": "9", "missed_periods": "20", "worst_late_ms": "4.000",
      "watchdog_trips": "0", "unactuated_ms": "0"},
-    {"periods": "3000", "overruns": "10", "missed_periods": "350", "worst_late_ms": "330.100",
-     "watchdog_trips": "1", "unactuated_ms": "280"},
+    {"periods": "3000", "on_time_periods": "2550", "late_commands": "60", "overruns": "10",
+     "missed_periods": "350", "worst_late_ms": "330.100", "watchdog_trips": "1",
+     "unactuated_ms": "280"},
 ]  # fmt: skip
 
 
@@ -64,16 +66,38 @@ def test_totals_from_the_last_report_and_levels_counted(exp, tmp_path: Path) -> 
     assert h is not None
     assert (h.reports, h.ok, h.warn, h.error, h.unreadable) == (3, 1, 1, 1, 0)
     assert h.totals == {
-        "periods": 3000.0, "overruns": 10.0, "missed_periods": 350.0, "worst_late_ms": 330.1,
-        "watchdog_trips": 1.0, "unactuated_ms": 280.0,
+        "periods": 3000.0, "on_time_periods": 2550.0, "late_commands": 60.0, "overruns": 10.0,
+        "missed_periods": 350.0, "worst_late_ms": 330.1, "watchdog_trips": 1.0,
+        "unactuated_ms": 280.0,
     }  # fmt: skip
     assert h.missed_fraction == pytest.approx(350 / 3000)
-    doc = json.loads(json.dumps(reports_to_json([r])))
+    assert h.on_time_fraction == pytest.approx(2550 / 3000)
+    doc = json.loads(json.dumps(reports_to_json([r]), allow_nan=False))
     assert doc["bags"][0]["plant_loop"]["levels"] == {"ok": 1, "warn": 1, "error": 1}
+    assert doc["bags"][0]["plant_loop"]["on_time_fraction"] == pytest.approx(0.85)
     out = io.StringIO()
     render_table([r], Console(file=out, width=250))
     line = next(ln for ln in out.getvalue().splitlines() if "plant loop" in ln)
-    assert "3000 periods" in line and "11.67 % missed" in line and "1 ERROR" in line, line
+    assert "3000 periods, 85.00 % on time, 11.67 % missed" in line and "1 ERROR" in line, line
+
+
+def test_a_report_without_on_time_counts_reads_as_unknown(exp, tmp_path: Path) -> None:
+    """Bags of versions before the on-time counts: NaN in the totals, None in the JSON (which
+    stays strict JSON), and no on-time figure in the table."""
+    t = exp.t_ns.tolist()
+    extra = [("/diagnostics", DA, t[300] + 7, _report(t[300], OK, TOTALS[1]))]
+    r = analyze_bag(_bag(tmp_path / "old", exp, extra))
+    h = r.plant_loop
+    assert h is not None
+    assert math.isnan(h.totals["on_time_periods"]) and math.isnan(h.on_time_fraction)
+    doc = json.loads(json.dumps(reports_to_json([r]), allow_nan=False))
+    loop = doc["bags"][0]["plant_loop"]
+    assert loop["on_time_fraction"] is None and loop["totals"]["late_commands"] is None
+    assert loop["totals"]["periods"] == 2000.0
+    out = io.StringIO()
+    render_table([r], Console(file=out, width=250))
+    line = next(ln for ln in out.getvalue().splitlines() if "plant loop" in ln)
+    assert "2000 periods, 1.00 % missed" in line and "on time" not in line, line
 
 
 def test_a_lockstep_bag_has_no_loop_health(exp, tmp_path: Path) -> None:

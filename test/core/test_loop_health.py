@@ -49,12 +49,29 @@ def test_a_trip_is_reported_once_and_timed_until_a_fresh_command() -> None:
     assert health.unactuated_ns == 50 * H  # 49 intervals in the first trip, 1 in the second
 
 
+def test_on_time_only_when_the_command_answers_the_intervals_own_sample() -> None:
+    """On time: the held command answers the sample that starts the interval. A fresh
+    command for an earlier sample is late; zero torque and unknown stamps are neither."""
+    health = LoopHealth(H)
+    health.on_interval(0, fresh=True, answered_ns=0)  # on time
+    health.on_interval(H, fresh=True, answered_ns=0)  # the answer to t=H was not there yet
+    health.on_interval(2 * H, fresh=True, answered_ns=2 * H)  # on time
+    health.on_interval(3 * H, fresh=True, answered_ns=H)  # two periods behind: late
+    health.on_interval(4 * H, fresh=False, answered_ns=0)  # zero torque: not late, tripped
+    health.on_interval(5 * H, fresh=True)  # stamp unknown: counted neither way
+    assert (health.intervals, health.on_time, health.late_commands) == (6, 2, 2)
+    assert health.take_window()[4] == 2
+    health.on_interval(6 * H, fresh=True, answered_ns=6 * H)
+    assert health.take_window() == (1, 0, 0, 0, 1)  # a new window counts from its start
+
+
 def test_summary_names_both_counts() -> None:
     health = LoopHealth(H)
     health.on_wake(12 * H + 300_000)
-    health.on_interval(0, True)
+    health.on_interval(0, True, 0)
     health.on_interval(H, False)
     assert health.summary() == (
+        "50.00 % of 2 periods on time, 0 with a late command; "
         "1 overruns (12 periods caught up, worst 12.3 ms late), "
         "watchdog tripped 1 times (1 ms under zero torque)"
     )

@@ -128,4 +128,10 @@ def test_realtime_tracks_and_holds_safely_without_reference(rclpy_context, ros_e
     assert loop, "no /diagnostics from the realtime plant"
     assert all(st.name == STATUS_NAME for st in loop)
     assert int(loop[-1].value("periods") or 0) > 1000
+    # Most periods ran the discrete-time loop: integrated with the answer to their own sample
+    # (a loose bound: a loaded machine answers some late, and the start has none on time).
+    periods, on_time, late = (
+        int(loop[-1].value(key) or -1) for key in ("periods", "on_time_periods", "late_commands")
+    )
+    assert 0.5 * periods <= on_time and on_time + late <= periods, loop[-1]
     assert [st.value("watchdog_trips") for st in loop] == ["0"] * len(loop), loop

@@ -78,9 +78,11 @@ def test_malformed_bytes_are_refused(data: bytes) -> None:
 
 
 def _health_after(missed: int, trip: bool) -> LoopHealth:
+    """1000 periods, one in ten answered late, the rest on time (but for the trip)."""
     health = LoopHealth(H)
     for k in range(1000):
-        health.on_interval(k * H, fresh=not (trip and 500 <= k < 600))
+        answered = (k - 1 if k % 10 == 9 else k) * H
+        health.on_interval(k * H, fresh=not (trip and 500 <= k < 600), answered_ns=answered)
     if missed:
         health.on_wake(missed * H)
     return health
@@ -96,6 +98,10 @@ def test_level_of_a_window(missed: int, trip: bool, level: int) -> None:
     assert (status.name, status.level) == (STATUS_NAME, level)
     assert status.value("window_periods") == "1000"
     assert status.value("window_missed_periods") == str(missed)
+    on_time = 810 if trip else 900
+    assert status.value("window_on_time_periods") == status.value("on_time_periods") == str(on_time)
+    assert status.value("late_commands") == ("90" if trip else "100")
+    assert f"{on_time / 10:.2f} % on time" in status.message
     assert status.value("watchdog_trips") == ("1" if trip else "0")
     assert status.value("unactuated_ms") == ("100" if trip else "0")
 
@@ -104,8 +110,10 @@ def test_windows_restart_and_totals_accumulate() -> None:
     health = _health_after(6, False)
     assert loop_status(health, 1.0).level == WARN
     for k in range(1000, 1500):
-        health.on_interval(k * H, fresh=True)
+        health.on_interval(k * H, fresh=True, answered_ns=k * H)
     second = loop_status(health, 0.5)
+    assert second.value("window_on_time_periods") == "500"
+    assert second.value("on_time_periods") == "1400"
     assert second.level == OK
     assert second.value("window_periods") == "500"
     assert second.value("window_missed_periods") == "0"

@@ -9,6 +9,7 @@ report) and how many report windows were OK / WARN / ERROR. Lockstep bags have n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,8 +43,10 @@ class LoopHealthSummary:
         Report windows of each level (WARN: more than 0.5 % of the periods missed; ERROR: the
         command watchdog tripped, the arm ran under zero torque).
     totals : dict of str to float
-        The run's totals from the last report: ``periods``, ``overruns``,
-        ``missed_periods``, ``worst_late_ms`` [ms], ``watchdog_trips``, ``unactuated_ms`` [ms].
+        The run's totals from the last report: ``periods``, ``on_time_periods``,
+        ``late_commands``, ``overruns``, ``missed_periods``, ``worst_late_ms`` [ms],
+        ``watchdog_trips``, ``unactuated_ms`` [ms] (NaN for a key the report lacks: bags of
+        older versions have no ``on_time_periods`` nor ``late_commands``).
     unreadable : int
         ``/diagnostics`` messages that could not be decoded (skipped).
     """
@@ -61,15 +64,27 @@ class LoopHealthSummary:
         periods = self.totals.get("periods", 0.0)
         return self.totals.get("missed_periods", 0.0) / periods if periods else 0.0
 
+    @property
+    def on_time_fraction(self) -> float:
+        """Share of the periods integrated with the command answering their own sample [-]
+        (:mod:`tvsmc_ros.core.loop_health`); NaN when the reports do not count them."""
+        periods = self.totals.get("periods", 0.0)
+        return self.totals.get("on_time_periods", math.nan) / periods if periods else math.nan
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe dictionary."""
+        """JSON-safe dictionary (a NaN, i.e. a figure the reports lack, becomes None)."""
         return {
             "reports": self.reports,
             "levels": {"ok": self.ok, "warn": self.warn, "error": self.error},
-            "totals": dict(self.totals),
-            "missed_fraction": self.missed_fraction,
+            "totals": {key: _json_number(value) for key, value in self.totals.items()},
+            "missed_fraction": _json_number(self.missed_fraction),
+            "on_time_fraction": _json_number(self.on_time_fraction),
             "unreadable": self.unreadable,
         }
+
+
+def _json_number(value: float) -> float | None:
+    return value if math.isfinite(value) else None
 
 
 def _number(status: Status, key: str) -> float:

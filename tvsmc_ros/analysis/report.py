@@ -216,8 +216,11 @@ def _metric_rows(r: BagReport) -> list[tuple[str, str, list[float]]]:
 def _loop_line(label: str, h: LoopHealthSummary) -> str:
     """One line on the realtime plant's loop health (yellow when a window was not OK)."""
     t = h.totals
+    on_time = h.on_time_fraction
     text = (
-        f"{label}: plant loop {t['periods']:.0f} periods, {100 * h.missed_fraction:.2f} % "
+        f"{label}: plant loop {t['periods']:.0f} periods, "
+        + ("" if math.isnan(on_time) else f"{100 * on_time:.2f} % on time, ")
+        + f"{100 * h.missed_fraction:.2f} % "
         f"missed ({t['overruns']:.0f} overruns, worst {t['worst_late_ms']:.1f} ms late), "
         f"watchdog tripped {t['watchdog_trips']:.0f} times ({t['unactuated_ms']:.0f} ms under "
         f"zero torque); {h.reports} reports: {h.ok} OK, {h.warn} WARN, {h.error} ERROR"

@@ -13,6 +13,14 @@ Watchdog trip
     ``command_timeout`` (or was dropped), so the torque is zero. Counted only once a first
     command has been held: before it the controller has not started, which is not a fault.
     The simulated arm falls under gravity while tripped; ``unactuated_ns`` sums that time.
+On time
+    The interval [t_k, t_k + h] was integrated with the command that answers the sample
+    stamped t_k: for that period the realtime loop was the discrete-time loop of the offline
+    simulation and of lockstep (the torque computed from x_k, held over the period). An interval
+    integrated with a fresh command that answers an earlier sample is *late* (the answer to t_k
+    came after the loop needed it, or never: one period or more of extra delay); so is every
+    period an overrun caught up, since its sample was never published. The share of on-time
+    periods is the realtime loop's achieved control rate (``bench/bench_realtime.py``).
 """
 
 from __future__ import annotations
@@ -53,6 +61,10 @@ class LoopHealth:
         Stamp of the first interval of the current trip [ns], None when not tripped.
     intervals : int
         Control periods integrated so far (published or caught up).
+    on_time : int
+        Intervals integrated with the command that answers their own sample.
+    late_commands : int
+        Intervals integrated with a fresh command that answers an earlier sample.
     window_worst_late_ns : int
         The latest overrun wake-up since :meth:`take_window` was last called [ns].
     window_trips : int
@@ -67,10 +79,12 @@ class LoopHealth:
     unactuated_ns: int = 0
     tripped_at_ns: int | None = None
     intervals: int = 0
+    on_time: int = 0
+    late_commands: int = 0
     window_worst_late_ns: int = 0
     window_trips: int = 0
     _commanded: bool = False
-    _window_start: tuple[int, int] = (0, 0)  # (intervals, missed_periods) at the window start
+    _window_start: tuple[int, int, int] = (0, 0, 0)  # (intervals, missed, on_time) at its start
     # the window figures are updated by the loop's thread and read and reset by another one
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -92,12 +106,20 @@ class LoopHealth:
                 self.window_worst_late_ns = max(self.window_worst_late_ns, late_ns)
         return missed
 
-    def on_interval(self, t_ns: int, fresh: bool) -> WatchdogEvent | None:
+    def on_interval(
+        self, t_ns: int, fresh: bool, answered_ns: int | None = None
+    ) -> WatchdogEvent | None:
         """Record that the interval starting at ``t_ns`` [ns] was integrated with a fresh
-        command (``fresh``) or with zero torque; returns the watchdog's change, if any."""
+        command (``fresh``) answering the sample stamped ``answered_ns`` [ns] (None: not
+        known, counted neither on time nor late), or with zero torque; returns the
+        watchdog's change, if any."""
         self.intervals += 1
         if fresh:
             self._commanded = True
+            if answered_ns == t_ns:
+                self.on_time += 1
+            elif answered_ns is not None:
+                self.late_commands += 1
             if self.tripped_at_ns is not None:
                 self.tripped_at_ns = None
                 return WatchdogEvent.RESTORED
@@ -113,27 +135,29 @@ class LoopHealth:
             return WatchdogEvent.TRIPPED
         return None
 
-    def take_window(self) -> tuple[int, int, int, int]:
-        """(periods integrated, periods missed, worst overrun [ns], watchdog trips) since the
-        previous call (or the start), and start a new window.
+    def take_window(self) -> tuple[int, int, int, int, int]:
+        """(periods integrated, periods missed, worst overrun [ns], watchdog trips, periods on
+        time) since the previous call (or the start), and start a new window.
 
         Called from another thread than the loop's: the overrun and trip figures are read and
         reset under the lock their updates take, so none is lost between two windows (an
         on-time period counted while this runs falls in the next window).
         """
         with self._lock:
-            intervals, missed = self.intervals, self.missed_periods
+            intervals, missed, on_time = self.intervals, self.missed_periods, self.on_time
             worst, trips = self.window_worst_late_ns, self.window_trips
             self.window_worst_late_ns = 0
             self.window_trips = 0
             start = self._window_start
-            self._window_start = (intervals, missed)
-        return intervals - start[0], missed - start[1], worst, trips
+            self._window_start = (intervals, missed, on_time)
+        return intervals - start[0], missed - start[1], worst, trips, on_time - start[2]
 
     def summary(self) -> str:
-        """One line for the log: overruns and watchdog trips so far."""
+        """One line for the log: periods on time, overruns and watchdog trips so far."""
+        share = self.on_time / self.intervals if self.intervals else 0.0
         return (
-            f"{self.overruns} overruns ({self.missed_periods} periods caught up, worst "
-            f"{self.worst_late_ns / 1e6:.1f} ms late), watchdog tripped {self.trips} times "
-            f"({self.unactuated_ns / 1e6:.0f} ms under zero torque)"
+            f"{100 * share:.2f} % of {self.intervals} periods on time, {self.late_commands} "
+            f"with a late command; {self.overruns} overruns ({self.missed_periods} periods "
+            f"caught up, worst {self.worst_late_ns / 1e6:.1f} ms late), watchdog tripped "
+            f"{self.trips} times ({self.unactuated_ns / 1e6:.0f} ms under zero torque)"
         )

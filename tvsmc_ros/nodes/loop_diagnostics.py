@@ -44,6 +44,8 @@ STATUS_NAME = "plant: realtime loop"
 HARDWARE_ID = "tvsmc_ros simulated 2-link arm"
 TOTAL_KEYS = (
     "periods",
+    "on_time_periods",
+    "late_commands",
     "overruns",
     "missed_periods",
     "worst_late_ms",
@@ -74,7 +76,7 @@ class Status:
 def loop_status(health: LoopHealth, window_s: float) -> Status:
     """The status of the window since the previous call (:meth:`LoopHealth.take_window`),
     with the run's totals; ``window_s`` is the window's wall length [s]."""
-    periods, missed, worst_ns, trips = health.take_window()
+    periods, missed, worst_ns, trips, on_time = health.take_window()
     tripped = health.tripped_at_ns is not None
     share = missed / periods if periods else 0.0
     if trips or tripped:
@@ -84,18 +86,23 @@ def loop_status(health: LoopHealth, window_s: float) -> Status:
         level = WARN if share > MISSED_WARN_FRACTION else OK
         watchdog = "ok"
     hz = 1e9 / health.period_ns
+    on_share = on_time / periods if periods else 0.0
     message = (
         f"{hz:g} Hz loop: {100 * share:.2f} % of the periods missed in the last "
-        f"{window_s:.1f} s (worst wake-up {worst_ns / 1e6:.1f} ms late); watchdog {watchdog}"
+        f"{window_s:.1f} s (worst wake-up {worst_ns / 1e6:.1f} ms late), "
+        f"{100 * on_share:.2f} % on time; watchdog {watchdog}"
     )
     values = (
         ("period_ms", f"{health.period_ns / 1e6:g}"),
         ("window_s", f"{window_s:.3f}"),
         ("window_periods", str(periods)),
         ("window_missed_periods", str(missed)),
+        ("window_on_time_periods", str(on_time)),
         ("window_worst_late_ms", f"{worst_ns / 1e6:.3f}"),
         ("window_watchdog_trips", str(trips)),
         ("periods", str(health.intervals)),
+        ("on_time_periods", str(health.on_time)),
+        ("late_commands", str(health.late_commands)),
         ("overruns", str(health.overruns)),
         ("missed_periods", str(health.missed_periods)),
         ("worst_late_ms", f"{health.worst_late_ns / 1e6:.3f}"),

@@ -362,7 +362,7 @@ class PlantNode(Node):
         with self._lock:
             held = self._held
         fresh = held is not None and (t_ns - held[0]) <= self.command_timeout * 1e9
-        event = self.health.on_interval(t_ns, fresh)
+        event = self.health.on_interval(t_ns, fresh, None if held is None else held[0])
         if event is WatchdogEvent.TRIPPED:
             age = "none held" if held is None else f"newest {(t_ns - held[0]) / 1e6:.1f} ms old"
             self.get_logger().warning(
