@@ -138,7 +138,7 @@ class ControllerNode(Node):
             for v in declare(self, "joint_names", ["joint1", "joint2"], "joint names, in order")
         ]
         self.time_mode = declare_time_mode(self)
-        self.realtime_priority = declare_realtime_priority(self, "the executor thread")
+        self.realtime_priority = declare_realtime_priority(self)
         self.state_timeout = positive(
             "state_timeout",
             declare(
@@ -206,8 +206,8 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accept)
         if self.time_mode == "realtime":
-            # The executor runs in this (the main) thread: every callback gets the priority.
-            request_realtime_priority(self.realtime_priority, self.get_logger(), "executor thread")
+            # Every thread: the executor (this one) and the middleware's, which deliver states.
+            request_realtime_priority(self.realtime_priority, self.get_logger())
         self.get_logger().info(f"ready: mode {self.mode}, {self.time_mode}")
 
     def _warm_up(self) -> None:

@@ -162,14 +162,16 @@ def declare(
     return config_value(node.declare_parameter(name, default, desc).value)
 
 
-def declare_realtime_priority(node: Node, thread: str) -> int:
-    """The read-only ``realtime_priority`` parameter: SCHED_FIFO priority 1-99 of ``thread``
-    in realtime mode, 0 for normal scheduling (:mod:`tvsmc_ros.nodes.realtime`)."""
+def declare_realtime_priority(node: Node) -> int:
+    """The read-only ``realtime_priority`` parameter: SCHED_FIFO priority 1-99 of every
+    thread of the node's process in realtime mode, 0 for normal scheduling
+    (:func:`tvsmc_ros.nodes.realtime.process_realtime_scheduling`)."""
     priority = declare(
         node,
         "realtime_priority",
         0,
-        f"realtime: SCHED_FIFO priority of {thread}, 1-99 (0: normal scheduling)",
+        "realtime: SCHED_FIFO priority of every thread of this process, the middleware's "
+        "included, 1-99 (0: normal scheduling)",
     )
     if not isinstance(priority, int) or not 0 <= priority <= 99:
         raise ConfigError("realtime_priority", priority, "must be an integer in 0..99")

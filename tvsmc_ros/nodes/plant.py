@@ -126,6 +126,7 @@ class PlantNode(Node):
         self._held: tuple[int, np.ndarray] | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._answered = threading.Event()  # realtime: the held command changed
         self._start_requested = False
         self._published_ns = -1  # realtime: stamp of the newest published sample [ns]
         self.health = LoopHealth(self.period_ns)  # realtime: overruns and watchdog trips
@@ -181,7 +182,7 @@ class PlantNode(Node):
                 self, "wait_for_start", False, "start only after a ~/start (std_srvs/Trigger) call"
             )
         )
-        self.realtime_priority = declare_realtime_priority(self, "the loop thread")
+        self.realtime_priority = declare_realtime_priority(self)
         self.diagnostics_period = positive(
             "diagnostics_period",
             declare(
@@ -326,6 +327,7 @@ class PlantNode(Node):
             with self._lock:
                 if self._held is None or t_ns >= self._held[0]:
                     self._held = (t_ns, tau)
+            self._answered.set()  # the loop may be waiting for this answer (_await_answer)
             return
         t_k = self.k * self.period_ns
         if not self.started or self.done or t_ns != t_k:
@@ -353,6 +355,8 @@ class PlantNode(Node):
     def _start_realtime(self) -> None:
         self._diag_at = time.monotonic()  # the first /diagnostics window starts here
         shorten_gil_switch_interval()  # the loop thread gets the GIL from the executor fast
+        # Every thread (executor, middleware) before the loop thread starts: it inherits it.
+        request_realtime_priority(self.realtime_priority, self.get_logger())
         self._thread = threading.Thread(target=self._realtime_loop, name="plant_rt", daemon=True)
         self._thread.start()
 
@@ -380,10 +384,36 @@ class PlantNode(Node):
             return np.zeros(self.n_joints)
         return held[1]
 
+    def _await_answer(self, t_ns: int, due_ns: int) -> bool:
+        """Wait until the held command answers the sample stamped ``t_ns`` [ns] (True) or the
+        monotonic deadline ``due_ns`` [ns] passes (False). Woken by every held command; the
+        held stamp, not the wake-up, decides (a wake-up can be stale)."""
+        while True:
+            with self._lock:
+                if self._held is not None and self._held[0] == t_ns:
+                    return True
+            timeout = (due_ns - time.monotonic_ns()) / 1e9
+            if timeout <= 0:
+                return False
+            self._answered.wait(timeout)
+            self._answered.clear()
+
+    def _integrate(self, t_ns: int, k: int) -> None:
+        """Integrate interval k (from the sample stamped ``t_ns`` [ns]) under the held
+        command, or zero torque when it is not fresh (:meth:`_torque_for`)."""
+        h = self.period_ns
+        self.effort = self.plant.advance(k * h, h, self._torque_for(t_ns))
+
     def _realtime_loop(self) -> None:
-        """Integrate on absolute deadlines start + k h; catch up when late (see module doc)."""
+        """Integrate on absolute deadlines start + k h; catch up when late (see module doc).
+
+        The interval [t_k, t_k + h] is integrated as soon as the answer to sample k is held,
+        while the loop waits for t_k + h, so that sample k + 1 goes out at its deadline with
+        no integration between the wake-up and the publish: the controller gets it one RK4
+        step sooner, and has that much more of the period to answer on time. With no answer
+        by the deadline, the interval is integrated at the deadline under the command held
+        then (late, or zero torque), as before."""
         lower_timer_slack()
-        request_realtime_priority(self.realtime_priority, self.get_logger(), "loop thread")
         h = self.period_ns
         # The node clock is the system clock here (declare_time_mode refuses sim time in
         # realtime): read it directly, 3 µs cheaper per read than rclpy's Clock.now().
@@ -398,6 +428,10 @@ class PlantNode(Node):
             while not self._stop.is_set() and rclpy.ok():
                 self._publish_realtime(epoch + k * h)
                 due = mono0 + (k + 1) * h
+                integrated = k  # intervals [0, integrated) are integrated
+                if self._await_answer(epoch + k * h, due):
+                    self._integrate(epoch + k * h, k)  # on time: ahead of the deadline
+                    integrated = k + 1
                 delay = due - time.monotonic_ns()
                 if delay > 0:
                     time.sleep(delay / 1e9)
@@ -408,10 +442,9 @@ class PlantNode(Node):
                     self._report_overrun(late, k_now - k - 1)
                 if self.n_steps:
                     k_now = min(k_now, self.n_steps)
-                while k < k_now:
-                    tau = self._torque_for(epoch + k * h)
-                    self.effort = self.plant.advance(k * h, h, tau)
-                    k += 1
+                for j in range(integrated, k_now):
+                    self._integrate(epoch + j * h, j)
+                k = k_now
                 self.k = k
                 if self.n_steps and k >= self.n_steps:
                     self._publish_realtime(epoch + k * h)

@@ -12,6 +12,15 @@ optional and reported when refused:
   refused and the loop runs at normal priority. The kernel's RT throttling
   (``sched_rt_runtime_us``, 95 % by default) keeps a runaway FIFO thread from freezing the
   machine.
+* ``process_realtime_scheduling(priority)``: the same for *every thread of the process* at
+  the time of the call (``/proc/self/task``, like ``chrt -a -p``), the middleware's included;
+  threads started later inherit it (``pthread_create``'s default). This is what the nodes'
+  ``realtime_priority`` does: a state reaches the controller, and a command the plant, through
+  Fast DDS's receive threads and the executor thread, so all of them are on the control path.
+  Measured (``bench/bench_realtime.py``, 4 interleaved pairs, priority 10): with every thread
+  of plant and controller under SCHED_FIFO, 98.3-99.7 % of the periods on time and a p99
+  period error 0.40-0.75x the bare timer's, against 93.2-97.0 % and 0.93-1.68x with only the
+  plant's loop thread and the controller's executor thread (docs/ARCHITECTURE.md, session 11).
 * ``GIL_SWITCH_INTERVAL_S``: a thread waiting for the GIL asks the holder to drop it after
   ``sys.getswitchinterval()`` (5 ms by default); a 1 kHz loop sharing its process with an
   executor thread needs the hand-off well under a period.
@@ -27,6 +36,7 @@ from typing import Protocol
 __all__ = [
     "GIL_SWITCH_INTERVAL_S",
     "lower_timer_slack",
+    "process_realtime_scheduling",
     "realtime_scheduling",
     "request_realtime_priority",
     "shorten_gil_switch_interval",
@@ -67,22 +77,61 @@ def realtime_scheduling(priority: int) -> str | None:
     return None
 
 
+def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
+    """Put every thread of this process under SCHED_FIFO at ``priority`` (1-99); 0 leaves
+    them alone. Linux only (``/proc/self/task``).
+
+    Returns (None, threads set) on success, else (why it was refused, threads set before the
+    refusal). A thread that ends while this runs is skipped; a refusal (no CAP_SYS_NICE nor
+    rtprio limit) comes at the first thread, so the process keeps its normal scheduling.
+    """
+    if priority <= 0:
+        return None, 0
+    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
+        return "SCHED_FIFO is not available on this platform", 0
+    try:
+        tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError as exc:
+        return f"cannot list this process's threads ({exc}); running at normal priority", 0
+    done = 0
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except ProcessLookupError:
+            continue  # the thread has ended
+        except PermissionError:
+            return (
+                f"SCHED_FIFO priority {priority} refused (needs CAP_SYS_NICE or an rtprio "
+                "limit); running at normal priority"
+            ), done
+        except OSError as exc:
+            return (
+                f"SCHED_FIFO priority {priority} refused ({exc}); running at normal priority",
+                done,
+            )
+        done += 1
+    return None, done
+
+
 class _Logger(Protocol):
     def info(self, message: str) -> object: ...
 
     def warning(self, message: str) -> object: ...
 
 
-def request_realtime_priority(priority: int, logger: _Logger, thread: str) -> bool:
-    """:func:`realtime_scheduling` for the calling thread, logged: an info line naming
-    ``thread`` when granted, a warning with the reason when refused. True when granted."""
+def request_realtime_priority(priority: int, logger: _Logger) -> bool:
+    """:func:`process_realtime_scheduling`, logged: an info line with the number of threads
+    when granted, a warning with the reason when refused. True when granted."""
     if priority <= 0:
         return False
-    refused = realtime_scheduling(priority)
+    refused, threads = process_realtime_scheduling(priority)
     if refused is not None:
-        logger.warning(f"{thread}: {refused}")
+        logger.warning(f"process: {refused}")
         return False
-    logger.info(f"{thread}: SCHED_FIFO priority {priority}")
+    logger.info(
+        f"process: SCHED_FIFO priority {priority} for its {threads} threads (the middleware's "
+        "included; threads started later inherit it)"
+    )
     return True
 
 
