@@ -25,7 +25,8 @@ The controller's commands are shown too (publish instants and arrivals): their p
 is the plant's plus the controller's varying latency, which the plant's loop absorbs as long
 as the answer comes before the next period (then the period is on time).
 
-Usage: python bench/bench_realtime.py [--seconds 5] [--repeat N] [--priority P]
+Usage: python bench/bench_realtime.py [--seconds 5] [--repeat N] [--priority P (default: the
+       nodes' realtime_priority, 50; 0: normal scheduling)]
 (DDS on localhost, ROS_DOMAIN_ID 218 unless set)
 """
 
@@ -60,6 +61,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from tvsmc_ros.graph import Graph, realtime_overrides, write_params  # noqa: E402
 from tvsmc_ros.nodes.common import STREAM_QOS  # noqa: E402
 from tvsmc_ros.nodes.loop_diagnostics import STATUS_NAME, decode_diagnostic_array  # noqa: E402
+from tvsmc_ros.nodes.params import REALTIME_PRIORITY_DEFAULT  # noqa: E402
 
 TIMER_TOPIC = "/bench/timer"
 PERIOD = 1e-3
@@ -167,8 +169,10 @@ def show(name: str, s: dict[str, float]) -> None:
     )
 
 
-def one_round(node: rclpy.node.Node, seconds: float, priority: int) -> dict[str, object]:
-    """The bare timer, then the graph, measured the same way: their figures by name."""
+def one_round(node: rclpy.node.Node, seconds: float, priority: int | None) -> dict[str, object]:
+    """The bare timer, then the graph, measured the same way: their figures by name
+    (``priority``: the nodes' realtime_priority; None: their default)."""
+    priority_override = {} if priority is None else {"realtime_priority": priority}
     child = subprocess.Popen([sys.executable, __file__, "--timer-child"], env=dict(os.environ))
     try:
         bare = receive(node, {TIMER_TOPIC: Float64MultiArray}, seconds)[TIMER_TOPIC]
@@ -179,8 +183,8 @@ def one_round(node: rclpy.node.Node, seconds: float, priority: int) -> dict[str,
         params = write_params(
             Path(tmp) / "params.yaml",
             realtime_overrides(
-                plant={"duration": seconds + 30.0, "realtime_priority": priority},
-                controller={"realtime_priority": priority},
+                plant={"duration": seconds + 30.0, **priority_override},
+                controller=priority_override,
             ),
         )
         graph = Graph(params, log_dir=tmp).start()
@@ -244,8 +248,9 @@ def main() -> int:
     ap.add_argument(
         "--priority",
         type=int,
-        default=0,
-        help="realtime_priority of the plant loop and the controller (SCHED_FIFO; 0: off)",
+        default=None,
+        help="realtime_priority of plant and controller (SCHED_FIFO for every thread of "
+        f"their processes; 0: off; default: the nodes' own, {REALTIME_PRIORITY_DEFAULT})",
     )
     ap.add_argument("--timer-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -255,7 +260,8 @@ def main() -> int:
     node = rclpy.create_node("bench_realtime")
     results = []
     for i in range(args.repeat):
-        print(f"round {i + 1} (priority {args.priority}):", flush=True)
+        shown = REALTIME_PRIORITY_DEFAULT if args.priority is None else args.priority
+        print(f"round {i + 1} (realtime_priority {shown}):", flush=True)
         results.append(report(one_round(node, args.seconds, args.priority)))
     node.destroy_node()
     rclpy.try_shutdown()

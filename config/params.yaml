@@ -22,7 +22,7 @@ plant:
     wait_for_start: false        # true: step 0 only after a /plant/start (std_srvs/Trigger) call
     command_timeout: 0.05        # realtime: zero torque when the held command is older [s]
     resend_timeout: 0.5          # lockstep: re-send an unanswered sample after [wall s]
-    realtime_priority: 0         # realtime: SCHED_FIFO priority of every thread of the process (0: off)
+    realtime_priority: 50        # realtime: SCHED_FIFO priority of every thread of the process (0: off)
     diagnostics_period: 1.0      # realtime: loop health on /diagnostics every [wall s]
 
 trajectory:
@@ -54,7 +54,7 @@ controller:
     gravity_form: printed
     joint_names: [joint1, joint2]
     state_timeout: 0.02          # realtime staleness [s]
-    realtime_priority: 0         # realtime: SCHED_FIFO priority of every thread of the process (0: off)
+    realtime_priority: 50        # realtime: SCHED_FIFO priority of every thread of the process (0: off)
     reference_timeout: 1.0       # realtime staleness [s]
     tf: 1.0
     n: 5.0

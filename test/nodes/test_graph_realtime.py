@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import re
 import signal
 import time
@@ -13,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from tvsmc_ros.graph import Graph, realtime_overrides
 from tvsmc_ros.nodes.loop_diagnostics import STATUS_NAME, Status, decode_diagnostic_array
+from tvsmc_ros.nodes.params import REALTIME_PRIORITY_DEFAULT
 
 from .ros_probe import Probe, logs, start_graph
 
@@ -27,6 +30,20 @@ def _trip(g: Graph) -> str | None:
     for lack of a fresh command, and fell: RELIABILITY.md D21), or None."""
     m = _TRIP.search(g.log("plant"))
     return None if m is None else m.group(0)
+
+
+def _policies(pid: int) -> set[int]:
+    """The scheduling policies of the threads of process ``pid`` (skipping ending ones)."""
+    out = set()
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(ProcessLookupError):
+            out.add(os.sched_getscheduler(int(tid)))
+    return out
+
+
+_PRIORITY = re.compile(
+    rf"process: SCHED_FIFO priority {REALTIME_PRIORITY_DEFAULT} (for its \d+ threads|refused)"
+)
 
 
 def _every(period_s: float, count: Callable[[], int]) -> Callable[[], int]:
@@ -79,6 +96,13 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], list[Status]
         ok = probe.spin_until(lambda: tripped() or tracked() >= AFTER_TF, timeout=30.0)
         trip = _trip(g)
         assert ok or trip, f"only {tracked()} tracking samples past tf\n" + logs(g)
+        # realtime_priority (default 50): every thread of plant and controller under
+        # SCHED_FIFO, the middleware's too, where granted; else the log says it was refused.
+        for name in ("plant", "controller"):
+            said = _PRIORITY.search(g.log(name))
+            assert said, f"{name} did not log its scheduling\n" + g.log(name)
+            if said.group(1) != "refused":
+                assert _policies(g.procs[name].pid) == {os.SCHED_FIFO}, name
         if trip is None:
             g.procs["trajectory"].send_signal(signal.SIGINT)
             # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms

@@ -162,16 +162,26 @@ def declare(
     return config_value(node.declare_parameter(name, default, desc).value)
 
 
+#: Default ``realtime_priority``: ros2_control's controller manager asks for SCHED_FIFO 50 for
+#: its update loop by default (``thread_priority``) and goes on at normal priority, with a
+#: warning, where it is refused; so do the plant and the controller. Measured on 2 cores with
+#: the recorder on (a 5 s ``tvsmc run --realtime``): 99.1-99.2 % of the periods on time at
+#: priority 10, 60-66 % at normal priority (docs/ARCHITECTURE.md, session 11).
+REALTIME_PRIORITY_DEFAULT = 50
+
+
 def declare_realtime_priority(node: Node) -> int:
     """The read-only ``realtime_priority`` parameter: SCHED_FIFO priority 1-99 of every
     thread of the node's process in realtime mode, 0 for normal scheduling
-    (:func:`tvsmc_ros.nodes.realtime.process_realtime_scheduling`)."""
+    (:func:`tvsmc_ros.nodes.realtime.process_realtime_scheduling`); default
+    :data:`REALTIME_PRIORITY_DEFAULT`."""
     priority = declare(
         node,
         "realtime_priority",
-        0,
+        REALTIME_PRIORITY_DEFAULT,
         "realtime: SCHED_FIFO priority of every thread of this process, the middleware's "
-        "included, 1-99 (0: normal scheduling)",
+        "included, 1-99 (0: normal scheduling; refused without CAP_SYS_NICE or an rtprio "
+        "limit, with a warning)",
     )
     if not isinstance(priority, int) or not 0 <= priority <= 99:
         raise ConfigError("realtime_priority", priority, "must be an integer in 0..99")
