@@ -134,20 +134,21 @@ def receive(
     return out
 
 
-def on_time_share(reports: list[bytes]) -> tuple[float, int]:
-    """(share of the periods on time, periods) between the first and the last of the plant's
-    ``/diagnostics`` reports (run totals, one report a second)."""
+LOOP_COUNTS = ("periods", "on_time_periods", "late_commands", "missed_periods")
+"""The plant's run totals read from its ``/diagnostics`` (core/loop_health.py)."""
+
+
+def loop_counts(reports: list[bytes]) -> dict[str, int]:
+    """:data:`LOOP_COUNTS` between the first and the last of the plant's ``/diagnostics``
+    reports in the window (run totals, one report a second)."""
     totals = []
     for data in reports:
         for status in decode_diagnostic_array(data)[1]:
             if status.name == STATUS_NAME:
-                totals.append(
-                    (int(status.value("periods") or 0), int(status.value("on_time_periods") or 0))
-                )
+                totals.append([int(status.value(key) or 0) for key in LOOP_COUNTS])
     if len(totals) < 2:
         raise SystemExit("fewer than 2 /diagnostics reports of the plant loop in the window")
-    periods = totals[-1][0] - totals[0][0]
-    return (totals[-1][1] - totals[0][1]) / periods, periods
+    return {key: b - a for key, a, b in zip(LOOP_COUNTS, totals[0], totals[-1], strict=True)}
 
 
 def stats(t: np.ndarray) -> dict[str, float]:
@@ -201,7 +202,7 @@ def one_round(node: rclpy.node.Node, seconds: float, priority: int | None) -> di
         finally:
             graph.stop()
     states, commands = got["/joint_states"], got["/effort_controller/commands"]
-    share, periods = on_time_share(got[DIAGNOSTICS_TOPIC].data)
+    counts = loop_counts(got[DIAGNOSTICS_TOPIC].data)
     return {
         "bare": stats(np.array(bare.source)),
         "bare_arrival": stats(np.array(bare.arrival)),
@@ -209,8 +210,8 @@ def one_round(node: rclpy.node.Node, seconds: float, priority: int | None) -> di
         "states_arrival": stats(np.array(states.arrival)),
         "commands": stats(np.array(commands.source)),
         "commands_arrival": stats(np.array(commands.arrival)),
-        "on_time": share,
-        "periods": periods,
+        "on_time": counts["on_time_periods"] / counts["periods"],
+        "counts": counts,
     }
 
 
@@ -227,10 +228,14 @@ def report(r: dict) -> tuple[float, float]:
     rate = 1000.0 * r["on_time"]
     err = abs(r["on_time"] - 1.0)
     ratio = r["states"]["p99"] / r["bare"]["p99"]
+    c = r["counts"]
     print(
-        f" achieved control rate (periods on time, plant's /diagnostics, {r['periods']} "
-        f"periods): {rate:.1f} Hz, error {err:.2%} (target <= 0.5 %); commands published "
-        f"{r['commands']['rate']:.1f} Hz; bare timer ticks {r['bare']['rate']:.1f} Hz"
+        f" achieved control rate (periods on time, plant's /diagnostics, {c['periods']} "
+        f"periods): {rate:.1f} Hz, error {err:.2%} (target <= 0.5 %); not on time: "
+        f"{c['periods'] - c['on_time_periods']}, {c['late_commands']} of them under an older "
+        f"command; periods the loop missed (woke one or more periods late): "
+        f"{c['missed_periods']}; commands published {r['commands']['rate']:.1f} Hz; bare "
+        f"timer ticks {r['bare']['rate']:.1f} Hz"
     )
     print(
         f" p99 period error, plant loop / bare timer: {ratio:.2f} (target <= 1.0); commands / "
