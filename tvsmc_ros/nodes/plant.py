@@ -21,7 +21,10 @@ realtime
     A dedicated loop thread integrates on the wall clock: sample k is due at
     start + k h (absolute-deadline sleeping on CLOCK_MONOTONIC, timer slack lowered to 1 µs);
     when the loop wakes up late by one or more periods it catches up by integrating the missed
-    intervals with the held command and publishes only the newest sample. Stamps are
+    intervals with the held command and publishes only the newest sample. An interval is
+    integrated as soon as the command answering its first sample is held (*on time*), else
+    at its deadline under the command held then (*late*), so each sample goes out at its
+    deadline with no integration between the wake-up and the publish. Stamps are
     ROS (system) time on the grid k h (start aligned to a multiple of h), so they fall on the
     trajectory's grid; when the system clock is stepped (NTP, a resumed virtual machine)
     the stamps follow it by whole periods, the integration does not (its time is monotonic).
