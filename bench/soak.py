@@ -41,6 +41,7 @@ sys.path.insert(0, str(REPO))
 
 from tvsmc_ros.domain import localhost_env  # noqa: E402
 from tvsmc_ros.graph import Graph, realtime_overrides, write_params  # noqa: E402
+from tvsmc_ros.nodes.params import RECORDER_REALTIME_PRIORITY  # noqa: E402
 
 TOPICS = ["/joint_states", "/reference", "/effort_controller/commands", "/tvsmc/diagnostics"]
 NODES = ("recorder", "trajectory", "controller", "plant")
@@ -169,7 +170,12 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     duration = args.minutes * 60.0
     ov = realtime_overrides(plant={"duration": duration, "wait_for_start": True})
-    ov["recorder"] = {"output": str(bag), "topics": TOPICS, "use_sim_time": False}
+    ov["recorder"] = {
+        "output": str(bag),
+        "topics": TOPICS,
+        "use_sim_time": False,
+        "realtime_priority": RECORDER_REALTIME_PRIORITY,  # as in tvsmc run --realtime
+    }
     params = write_params(out / "params.yaml", ov)
     print(f"soak: {args.minutes:g} min realtime 1 kHz, ROS_DOMAIN_ID={domain}, output {out}",
           flush=True)

@@ -30,6 +30,7 @@ NODE_CASES = [
     ("trajectory", "trajectory:\n  ros__parameters:\n    joint_names: ['', b]\n", "joint_names[0]"),
     ("controller", "controller:\n  ros__parameters:\n    joint_names: [j, j]\n", "joint_names[1]"),
     ("recorder", "recorder:\n  ros__parameters:\n    flush_period: often\n", "flush_period"),
+    ("recorder", "recorder:\n  ros__parameters:\n    realtime_priority: 100\n", "priority"),
     *[
         (n, f"{n}:\n  ros__parameters:\n    time_mode: realtime\n    use_sim_time: true\n",
          "use_sim_time")

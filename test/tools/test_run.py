@@ -4,6 +4,7 @@ back with an independent reader (rosbags), the analysis report and the plots."""
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -110,6 +111,32 @@ def test_report_meets_prescribed_time(lockstep_run: Run) -> None:
     assert report["bags"][0]["controller"] == "rtvsmc"
     assert max(m["max_e1_after_tf"]) < 1e-2
     assert max(m["peak_tau"]) <= 50.0
+
+
+_SCHED = re.compile(r"process: SCHED_FIFO priority (\d+) (for its \d+ threads|refused)")
+
+
+def test_realtime_run_records_the_loop_health_and_schedules_the_nodes(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """``tvsmc run --realtime``: exit 0, a bag with the plant's /diagnostics and no /clock, the
+    loop's health in the report; plant and controller ask for SCHED_FIFO 50 and the recorder
+    for 10 (below the control loop), each logging whether it was granted."""
+    out = tmp_path / "rt"
+    res = _run(["--realtime", "--duration", "3.0", "--no-plots", "--out", str(out)], ros_env)
+    assert res.returncode == 0, res.stdout + res.stderr
+    counts = _counts(out / "bag")
+    assert "/clock" not in counts and counts["/diagnostics"] >= 2, counts
+    assert counts["/joint_states"] >= 1000, counts
+    loop = json.loads((out / "report.json").read_text())["bags"][0]["plant_loop"]
+    assert loop["totals"]["periods"] >= 2000, loop  # the last report, one a second
+    assert 0.5 < loop["on_time_fraction"] <= 1.0, loop
+    asked = {}
+    for name in ("plant", "controller", "recorder"):
+        said = _SCHED.search((out / "logs" / f"{name}.log").read_text())
+        assert said, f"{name} did not log its scheduling"
+        asked[name] = int(said.group(1))
+    assert asked == {"plant": 50, "controller": 50, "recorder": 10}, asked
 
 
 def test_bad_options_exit_2_without_starting(tmp_path: Path, ros_env: dict[str, str]) -> None:

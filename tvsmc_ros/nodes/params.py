@@ -169,17 +169,25 @@ def declare(
 #: priority 10, 60-66 % at normal priority (docs/ARCHITECTURE.md, session 11).
 REALTIME_PRIORITY_DEFAULT = 50
 
+#: The recorder's ``realtime_priority`` in a realtime ``tvsmc run`` (its node default is 0):
+#: below the control loop's, so it never delays a state or a command, and above the normal
+#: tasks, so that its receive times (the bag's log times) stay close to the arrivals. Measured
+#: (``bench/soak.py --minutes 1``, one run each): the commands' receive latency in the bag p99
+#: 4.9 ms with the recorder at 10, 22.5 ms at normal priority beside a graph at 50.
+RECORDER_REALTIME_PRIORITY = 10
 
-def declare_realtime_priority(node: Node) -> int:
+
+def declare_realtime_priority(
+    node: Node, default: int = REALTIME_PRIORITY_DEFAULT, when: str = "realtime"
+) -> int:
     """The read-only ``realtime_priority`` parameter: SCHED_FIFO priority 1-99 of every
-    thread of the node's process in realtime mode, 0 for normal scheduling
-    (:func:`tvsmc_ros.nodes.realtime.process_realtime_scheduling`); default
-    :data:`REALTIME_PRIORITY_DEFAULT`."""
+    thread of the node's process (``when``: in which mode), 0 for normal scheduling
+    (:func:`tvsmc_ros.nodes.realtime.process_realtime_scheduling`); default ``default``."""
     priority = declare(
         node,
         "realtime_priority",
-        REALTIME_PRIORITY_DEFAULT,
-        "realtime: SCHED_FIFO priority of every thread of this process, the middleware's "
+        default,
+        f"{when}: SCHED_FIFO priority of every thread of this process, the middleware's "
         "included, 1-99 (0: normal scheduling; refused without CAP_SYS_NICE or an rtprio "
         "limit, with a warning)",
     )

@@ -64,7 +64,9 @@ from tvsmc_ros.bag.schemas import SchemaError
 from tvsmc_ros.bag.writer import BagWriteError, BagWriter
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.nodes.common import make_executor
+from tvsmc_ros.nodes.params import declare_realtime_priority
 from tvsmc_ros.nodes.process import STOP_DEADLINE_S, owned_executor, run_node, spin_loop
+from tvsmc_ros.nodes.realtime import request_realtime_priority
 
 #: ``executor`` parameter: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor
 #: (which also hands the recorder each message's source timestamp and sequence number).
@@ -139,6 +141,7 @@ class Recorder(Node):
         overwrite = bool(self.declare_parameter("overwrite", False).value)
         self.drain_timeout = float(self.declare_parameter("drain_timeout", 1.0).value)
         self.executor_kind = str(self.declare_parameter("executor", "events").value)
+        priority = declare_realtime_priority(self, default=0, when="any mode")
         for name, value in (("discovery_period", discovery), ("flush_period", flush)):
             if not value > 0.0:
                 raise ConfigError(name, value, "must be > 0")
@@ -169,6 +172,8 @@ class Recorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(discovery, self._discover, clock=steady)
         self.create_timer(flush, self._writer.flush, clock=steady)
+        # After the node exists, so the middleware's threads are there to be set too.
+        request_realtime_priority(priority, self.get_logger())
         which = ", ".join(self._include) if self._include else "all topics"
         print(
             f"recorder: recording {which} (excluding {', '.join(self._exclude) or 'none'}) "

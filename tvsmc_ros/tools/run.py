@@ -116,6 +116,7 @@ def _parse_sets(items: Sequence[str]) -> dict[str, dict[str, Any]]:
 def _overrides(args: argparse.Namespace, bag_dir: Path) -> dict[str, dict[str, Any]]:
     """Per-node parameter overrides for this run (validated where the core can validate)."""
     from tvsmc_ros.core.controllers.tvsmc import TVSMCConfig
+    from tvsmc_ros.nodes.params import RECORDER_REALTIME_PRIORITY
 
     if args.controller not in CONTROLLERS:
         raise ConfigError(
@@ -141,6 +142,8 @@ def _overrides(args: argparse.Namespace, bag_dir: Path) -> dict[str, dict[str, A
             "use_sim_time": sim,
             "output": str(bag_dir),
             "topics": list(EXPERIMENT_TOPICS),
+            # realtime: below the control loop, above the rest (its log times stay close)
+            "realtime_priority": RECORDER_REALTIME_PRIORITY if args.realtime else 0,
         },
     }
     if args.tf is not None:
