@@ -55,18 +55,20 @@ def lower_timer_slack(slack_ns: int = 1000) -> None:
         pass
 
 
-def realtime_scheduling(priority: int) -> str | None:
-    """Put the calling thread under SCHED_FIFO at ``priority`` (1-99); 0 leaves it alone.
+def _fifo_available() -> bool:
+    return hasattr(os, "sched_setscheduler") and hasattr(os, "SCHED_FIFO")
 
-    Returns None on success (or for 0), else why it was refused (the thread keeps its
-    normal scheduling).
-    """
-    if priority <= 0:
-        return None
-    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
-        return "SCHED_FIFO is not available on this platform"
+
+_UNAVAILABLE = "SCHED_FIFO is not available on this platform"
+
+
+def _set_fifo(tid: int, priority: int) -> str | None:
+    """SCHED_FIFO at ``priority`` for thread ``tid`` (0: the calling one): None, or why it was
+    refused. ProcessLookupError (the thread has ended) is the caller's to handle."""
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except ProcessLookupError:
+        raise
     except PermissionError:
         return (
             f"SCHED_FIFO priority {priority} refused (needs CAP_SYS_NICE or an rtprio limit); "
@@ -75,6 +77,19 @@ def realtime_scheduling(priority: int) -> str | None:
     except OSError as exc:
         return f"SCHED_FIFO priority {priority} refused ({exc}); running at normal priority"
     return None
+
+
+def realtime_scheduling(priority: int) -> str | None:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (1-99); 0 leaves it alone.
+
+    Returns None on success (or for 0), else why it was refused (the thread keeps its
+    normal scheduling).
+    """
+    if priority <= 0:
+        return None
+    if not _fifo_available():
+        return _UNAVAILABLE
+    return _set_fifo(0, priority)
 
 
 def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
@@ -87,8 +102,8 @@ def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
     """
     if priority <= 0:
         return None, 0
-    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
-        return "SCHED_FIFO is not available on this platform", 0
+    if not _fifo_available():
+        return _UNAVAILABLE, 0
     try:
         tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
     except OSError as exc:
@@ -96,19 +111,11 @@ def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
     done = 0
     for tid in tids:
         try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+            refused = _set_fifo(tid, priority)
         except ProcessLookupError:
             continue  # the thread has ended
-        except PermissionError:
-            return (
-                f"SCHED_FIFO priority {priority} refused (needs CAP_SYS_NICE or an rtprio "
-                "limit); running at normal priority"
-            ), done
-        except OSError as exc:
-            return (
-                f"SCHED_FIFO priority {priority} refused ({exc}); running at normal priority",
-                done,
-            )
+        if refused is not None:
+            return refused, done
         done += 1
     return None, done
 
