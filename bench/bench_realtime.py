@@ -152,7 +152,8 @@ def loop_counts(reports: list[bytes]) -> dict[str, int]:
 
 
 def stats(t: np.ndarray) -> dict[str, float]:
-    """Rate [Hz] and period error [ms] percentiles of arrival times ``t`` [s]."""
+    """Rate [Hz] and period error [ms] percentiles of message times ``t`` [s] (arrivals or
+    publish instants)."""
     d = np.diff(t)
     err = np.abs(d - PERIOD) * 1e3
     return {
@@ -210,7 +211,6 @@ def one_round(node: rclpy.node.Node, seconds: float, priority: int | None) -> di
         "states_arrival": stats(np.array(states.arrival)),
         "commands": stats(np.array(commands.source)),
         "commands_arrival": stats(np.array(commands.arrival)),
-        "on_time": counts["on_time_periods"] / counts["periods"],
         "counts": counts,
     }
 
@@ -225,10 +225,11 @@ def report(r: dict) -> tuple[float, float]:
     show("bare create_timer", r["bare_arrival"])
     show("graph: plant loop (states)", r["states_arrival"])
     show("graph: controller (commands)", r["commands_arrival"])
-    rate = 1000.0 * r["on_time"]
-    err = abs(r["on_time"] - 1.0)
-    ratio = r["states"]["p99"] / r["bare"]["p99"]
     c = r["counts"]
+    on_time = c["on_time_periods"] / c["periods"]
+    rate = 1000.0 * on_time
+    err = abs(on_time - 1.0)
+    ratio = r["states"]["p99"] / r["bare"]["p99"]
     print(
         f" achieved control rate (periods on time, plant's /diagnostics, {c['periods']} "
         f"periods): {rate:.1f} Hz, error {err:.2%} (target <= 0.5 %); not on time: "
