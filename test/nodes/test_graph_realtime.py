@@ -108,6 +108,10 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], list[Status]
             # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms
             # it again): wait for samples of the hold past its own tf.
             ok = probe.spin_until(lambda: tripped() or held() >= HELD_AFTER_TF, timeout=30.0)
+            # /diagnostics is volatile (as the ROS standard): the reports published before this
+            # probe matched the plant are lost to it, and a run can end ~3 s after the start
+            # with the match 1-2 s in. Wait for one report since (one a second), at most 5 s.
+            probe.spin_until(lambda: tripped() or len(loop) > 0, timeout=5.0)
             judged = len(loop)  # statuses out before the log was read: none after a trip below
             trip = _trip(g)
             assert ok or trip, (
