@@ -7,9 +7,17 @@ import json
 import numpy as np
 import pytest
 from bag_factory import experiment_messages, make_experiment, write_rosbags_bag
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rich.console import Console
 
-from tvsmc_ros.analysis.report import analyze_bag, missing_samples, render_table, reports_to_json
+from tvsmc_ros.analysis.report import (
+    _finite_rows,
+    analyze_bag,
+    missing_samples,
+    render_table,
+    reports_to_json,
+)
 from tvsmc_ros.core.metrics import MetricsError, compute_metrics
 
 
@@ -110,3 +118,39 @@ def test_a_gap_in_the_record_is_reported(exp, bag, tmp_path) -> None:
     con = Console(record=True, width=220)
     render_table([whole], con)
     assert "missing" not in con.export_text()
+
+
+def _missing_by_unique(t_ns: np.ndarray) -> tuple[int, float]:
+    """The definition, spelled out: steps between the distinct stamps, in order."""
+    steps = np.diff(np.unique(t_ns))
+    if steps.size == 0:
+        return 0, 0.0
+    h = float(np.median(steps))
+    long = steps[steps > 1.5 * h]
+    return int(np.sum(np.rint(long / h).astype(np.int64) - 1)), float(steps.max()) / 1e9
+
+
+@given(
+    st.lists(st.integers(min_value=0, max_value=400), min_size=0, max_size=300),
+    st.integers(min_value=0, max_value=2**32),
+)
+@settings(max_examples=200, deadline=None)
+def test_missing_samples_of_unsorted_and_repeated_stamps(ticks: list[int], seed: int) -> None:
+    h = 1_000_000
+    t = np.asarray(ticks, dtype=np.int64) * h
+    rng = np.random.default_rng(seed)
+    assert missing_samples(t) == _missing_by_unique(t)  # in the order given
+    assert missing_samples(np.sort(t)) == _missing_by_unique(t)
+    assert missing_samples(rng.permutation(t)) == _missing_by_unique(t)
+
+
+def test_finite_rows_is_every_value_of_the_row_finite() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((500, 3))
+    b = rng.standard_normal((500, 2))
+    a[rng.integers(0, 500, 40), rng.integers(0, 3, 40)] = np.nan
+    b[rng.integers(0, 500, 20), rng.integers(0, 2, 20)] = np.inf
+    b[7, 1] = -np.inf
+    expected = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    assert np.array_equal(_finite_rows(a, b), expected)
+    assert np.array_equal(_finite_rows(a[:, :1], b[:, 1:]), np.isfinite(a[:, 0] + b[:, 1]))

@@ -10,8 +10,11 @@ from bag_factory import (
     write_mcap_ros2_file,
     write_rosbags_bag,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from tvsmc_ros.analysis.series import TopicNames, load_series
+from tvsmc_ros.analysis.series import TopicNames, _exact, _pick, _reference_at, load_series
+from tvsmc_ros.bag.columns import TrajectoryColumns
 from tvsmc_ros.bag.reader import BagError, open_bag
 
 
@@ -111,3 +114,68 @@ def test_an_open_bag_is_read_and_left_open(exp, tmp_path) -> None:
     for f in ("t_ns", "q", "e1", "tau"):
         assert np.array_equal(getattr(s, f), getattr(by_path, f))
         assert np.array_equal(getattr(again, f), getattr(by_path, f))
+
+
+def _reference_by_definition(ref, t_ns, n):
+    """Latest point at or before each instant, Taylor over dt > 0, NaN before the first."""
+    q_d, qdot_d, qddot_d = (np.full((t_ns.size, n), np.nan) for _ in range(3))
+    for i, t in enumerate(t_ns.tolist()):
+        k = int(np.searchsorted(ref.stamp_ns, t, side="right")) - 1
+        if k < 0:
+            continue
+        dt = (t - int(ref.stamp_ns[k])) / 1e9
+        p, v, a = ref.positions[k], ref.velocities[k], ref.accelerations[k]
+        a0 = np.where(np.isnan(a), 0.0, a)
+        q_d[i] = p + (v * dt + 0.5 * a0 * dt * dt) if dt > 0 else p
+        qdot_d[i] = v + a0 * dt if dt > 0 else v
+        qddot_d[i] = a
+    return q_d, qdot_d, qddot_d
+
+
+@given(
+    st.lists(st.integers(0, 60), min_size=1, max_size=40, unique=True),
+    st.lists(st.integers(-5, 70), min_size=0, max_size=60),
+    st.integers(0, 2**32),
+)
+@settings(max_examples=150, deadline=None)
+def test_reference_at_matches_its_definition(points, samples, seed) -> None:
+    rng = np.random.default_rng(seed)
+    n, ms = 2, 1_000_000
+    stamp = np.sort(np.asarray(points, dtype=np.int64)) * ms
+    acc = rng.standard_normal((stamp.size, n))
+    acc[rng.random(acc.shape) < 0.2] = np.nan  # points that left the acceleration empty
+    ref = TrajectoryColumns(
+        ("a", "b"),
+        stamp,
+        rng.standard_normal((stamp.size, n)),
+        rng.standard_normal((stamp.size, n)),
+        acc,
+        stamp[:1],
+    )
+    t_ns = np.sort(np.asarray(samples, dtype=np.int64)) * ms + rng.integers(0, 3) * (ms // 2)
+    got = _reference_at(ref, t_ns, n)
+    for g, e in zip(got, _reference_by_definition(ref, t_ns, n), strict=True):
+        assert g.shape == (t_ns.size, n) and g.flags.c_contiguous
+        assert np.array_equal(g, e, equal_nan=True)
+
+
+@given(st.lists(st.integers(0, 50), max_size=40, unique=True), st.integers(0, 2**32))
+@settings(max_examples=100, deadline=None)
+def test_exact_and_pick_take_the_rows_of_equal_stamps(stamps, seed) -> None:
+    rng = np.random.default_rng(seed)
+    have = np.sort(np.asarray(stamps, dtype=np.int64))
+    at = np.sort(rng.choice(np.arange(-2, 53), size=rng.integers(0, 30), replace=False))
+    for query in (at, have.copy()):  # any instants; the very same grid
+        idx = _exact(have, query)
+        assert np.array_equal(idx, [stamps_index(have, t) for t in query.tolist()])
+        for order in ("C", "F"):
+            values = np.asarray(rng.standard_normal((have.size, 2)), order=order)
+            got = _pick(values, idx, 2)
+            expect = np.array([values[i] if i >= 0 else (np.nan, np.nan) for i in idx.tolist()])
+            assert got.flags.c_contiguous
+            assert np.array_equal(got, expect.reshape(-1, 2), equal_nan=True)
+
+
+def stamps_index(have: np.ndarray, t: int) -> int:
+    hit = np.flatnonzero(have == t)
+    return int(hit[0]) if hit.size else -1

@@ -22,6 +22,7 @@ from rich.table import Table
 
 from tvsmc_ros.analysis.loop_health import LoopHealthSummary, read_loop_health
 from tvsmc_ros.analysis.series import Series, TopicNames, load_series
+from tvsmc_ros.bag.memory import no_hugepage_advice
 from tvsmc_ros.bag.reader import open_bag
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 
@@ -105,13 +106,30 @@ def missing_samples(t_ns: NDArray[np.int64]) -> tuple[int, float]:
     has h almost everywhere); a step dt > 1.5 h misses ``round(dt / h) - 1`` samples. Repeated
     stamps are not steps. (0, 0.0) with fewer than two distinct stamps.
     """
-    steps = np.diff(np.unique(np.asarray(t_ns, dtype=np.int64)))
+    t = np.asarray(t_ns, dtype=np.int64)
+    if t.size > 1 and not bool(np.all(t[1:] >= t[:-1])):
+        t = np.sort(t)  # the loaders return sorted stamps; anything else is sorted here
+    steps = np.diff(t)
+    # The positive steps of the sorted stamps are the steps between distinct stamps (what
+    # np.unique then np.diff gives, without numpy 2's hash-based unique: 3.5 s on 3.6 M
+    # stamps, against 10 ms for this check and selection).
+    steps = steps[steps > 0]
     if steps.size == 0:
         return 0, 0.0
-    h = float(np.median(steps))  # > 0: unique stamps give positive steps only
+    h = float(np.median(steps))  # > 0: positive steps only
     long = steps[steps > 1.5 * h]
     missing = int(np.sum(np.rint(long / h).astype(np.int64) - 1))
     return missing, float(steps.max()) / 1e9
+
+
+def _finite_rows(*blocks: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Rows where every value of the (N, n) ``blocks`` is finite (one 1-D test per column:
+    numpy's reduction along a short last axis costs several times as much)."""
+    ok = np.ones(blocks[0].shape[0], dtype=bool)
+    for b in blocks:
+        for j in range(b.shape[1]):
+            ok &= np.isfinite(b[:, j])
+    return ok
 
 
 def analyze_bag(
@@ -151,31 +169,55 @@ def analyze_bag(
         On an unreadable bag.
     MetricsError
         When fewer than two usable samples remain or the window is outside the data.
+
+    Notes
+    -----
+    Runs without numpy's huge-page advice (:mod:`tvsmc_ros.bag.memory`), like the reader.
     """
+    with no_hugepage_advice():
+        return _analyze_bag(path, label, window, topics, tf, tau_max, thresholds)
+
+
+def _analyze_bag(
+    path: str | Path,
+    label: str | None,
+    window: tuple[float, float] | None,
+    topics: TopicNames | None,
+    tf: float,
+    tau_max: float,
+    thresholds: Sequence[float],
+) -> BagReport:
     with open_bag(path) as bag:  # one open for the series and the loop health
         s = load_series(bag, topics)
         loop = read_loop_health(bag)
-    ok = np.all(np.isfinite(s.e1), axis=1) & np.all(np.isfinite(s.tau), axis=1)
-    if ok.sum() < 2:
+    ok = _finite_rows(s.e1, s.tau)
+    n_ok = int(np.count_nonzero(ok))
+    if n_ok < 2:
         raise MetricsError(f"{s.source}: fewer than 2 samples with finite e1 and torque")
     t0 = s.t0
     abs_window = None if window is None else (t0 + window[0], t0 + window[1])
     sat = s.fields.get("saturated")
+
+    def usable(a: NDArray[np.float64]) -> NDArray[np.float64]:
+        # The rows with finite e1 and torque, C-ordered as a boolean selection returns them
+        # (and so summed in the same order); no selection when every row is usable.
+        return np.ascontiguousarray(a) if n_ok == ok.size else a[ok]
+
     m = compute_metrics(
-        s.t[ok],
-        s.e1[ok],
-        s.tau[ok],
+        usable(s.t),
+        usable(s.e1),
+        usable(s.tau),
         tf=s.scalar("tf") or tf,
         tau_max=s.scalar("tau_max") or tau_max,
         t0=t0,
         window=abs_window,
-        saturated=None if sat is None else sat[ok],
+        saturated=None if sat is None else usable(sat),
         thresholds=thresholds,
     )
     name = label or s.controller or Path(str(path)).name
     wm = (m.window[0] - t0, m.window[1] - t0)
     missing, gap = missing_samples(s.t_ns)
-    return BagReport(name, s, m, wm, s.estimates(), int((~ok).sum()), missing, gap, loop)
+    return BagReport(name, s, m, wm, s.estimates(), ok.size - n_ok, missing, gap, loop)
 
 
 def reports_to_json(reports: Sequence[BagReport]) -> dict[str, Any]:

@@ -167,35 +167,61 @@ def _exact(stamps: NDArray[np.int64], at: NDArray[np.int64]) -> NDArray[np.int64
     """Index in ``stamps`` (sorted) of each ``at`` value, -1 where absent."""
     if stamps.size == 0:
         return np.full(at.size, -1, dtype=np.int64)
+    if stamps.size == at.size and np.array_equal(stamps, at):
+        return np.arange(at.size, dtype=np.int64)  # the usual case: one stamp grid
     idx = np.clip(np.searchsorted(stamps, at), 0, stamps.size - 1)
     return np.where(stamps[idx] == at, idx, -1)
 
 
 def _pick(values: NDArray[np.float64], idx: NDArray[np.int64], n: int) -> NDArray[np.float64]:
-    out = np.full((idx.size, n), np.nan)
+    """Rows ``idx`` of ``values`` (N, n) -> C-ordered (len(idx), n); NaN rows where idx < 0."""
     ok = idx >= 0
-    if values.size:
-        out[ok] = values[idx[ok]]
+    if not values.size or not ok.all():
+        out = np.full((idx.size, n), np.nan)
+        if values.size:
+            out[ok] = values[idx[ok]]
+        return out
+    # Every row present: one 1-D take per joint (the JointState columns are joint-major, so
+    # each is a contiguous gather; 3x faster than the row-wise fancy index on 3.6 M rows).
+    out = np.empty((idx.size, n))
+    for j in range(n):
+        out[:, j] = values[:, j].take(idx)
     return out
 
 
 def _reference_at(
     ref: TrajectoryColumns | None, t_ns: NDArray[np.int64], n: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    nan = np.full((t_ns.size, n), np.nan)
+    """q_d, q̇_d, q̈_d at ``t_ns`` from the latest reference point at or before each instant,
+    extrapolated over the gap dt > 0 with that point's velocity and acceleration (a missing
+    acceleration counts as 0); NaN before the first point."""
     if ref is None or ref.stamp_ns.size == 0:
+        nan = np.full((t_ns.size, n), np.nan)
         return nan, nan.copy(), nan.copy()
     idx = np.searchsorted(ref.stamp_ns, t_ns, side="right") - 1
-    ok = idx >= 0
-    k = np.where(ok, idx, 0)
-    dt = ((t_ns - ref.stamp_ns[k]) / 1e9)[:, None]
-    p, v, a = ref.positions[k], ref.velocities[k], ref.accelerations[k]
-    a0 = np.where(np.isnan(a), 0.0, a)
-    q_d = p + np.where(dt > 0, v * dt + 0.5 * a0 * dt * dt, 0.0)
-    qdot_d = v + np.where(dt > 0, a0 * dt, 0.0)
-    for arr in (q_d, qdot_d, a):
-        arr[~ok] = np.nan
-    return q_d, qdot_d, a.copy()
+    before = idx < 0
+    k = np.maximum(idx, 0) if before.any() else idx
+    dt = (t_ns - ref.stamp_ns[k]) / 1e9
+    q_d, qdot_d, a = (
+        np.take(x, k, axis=0) for x in (ref.positions, ref.velocities, ref.accelerations)
+    )
+    # Extrapolate only the samples after their point (none when the points lie on the
+    # samples' grid): q_d = p + v dt + a dt²/2, q̇_d = v + a dt, evaluated as before.
+    ahead = dt > 0
+    sel: slice | NDArray[np.intp] | None = (
+        slice(None) if ahead.all() else np.flatnonzero(ahead) if ahead.any() else None
+    )
+    if sel is not None:
+        d = dt[sel][:, None]
+        a0 = a[sel]
+        a0 = np.where(np.isnan(a0), 0.0, a0)
+        v = qdot_d[sel]
+        q_d[sel] = q_d[sel] + (v * d + 0.5 * a0 * d * d)
+        qdot_d[sel] = v + a0 * d
+    if before.any():
+        for arr in (q_d, qdot_d, a):
+            arr[before] = np.nan
+    return q_d, qdot_d, a
 
 
 def load_series(path: str | Path | Bag, topics: TopicNames | None = None) -> Series:

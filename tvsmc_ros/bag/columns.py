@@ -41,6 +41,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from tvsmc_ros.bag.memory import no_hugepage_advice
 from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans, row_view
 
 __all__ = [
@@ -1066,7 +1067,23 @@ def read_columns(
     ------
     BagError
         On a wrong type, corrupt data, or a structure change (joint names, layout labels).
+
+    Notes
+    -----
+    numpy's huge-page advice is off while the columns are filled
+    (:func:`tvsmc_ros.bag.memory.no_hugepage_advice`: the kernel's compaction on first touch
+    took 1.4-1.9x the read time here); the values do not depend on it.
     """
+    with no_hugepage_advice():
+        return _read_columns(bag, topics, keep, workers)
+
+
+def _read_columns(
+    bag: Bag,
+    topics: dict[str, str],
+    keep: dict[str, Callable[[tuple[str, ...]], Selection]] | None,
+    workers: int | None,
+) -> dict[str, Columns]:
     present = bag.topics()
     sinks: dict[str, _AnySink] = {}
     for topic, msg_type in topics.items():

@@ -1,0 +1,66 @@
+"""numpy's huge-page advice switched off around the reader (tvsmc_ros.bag.memory)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tvsmc_ros.bag import columns, memory
+from tvsmc_ros.bag.memory import ENV, no_hugepage_advice
+
+
+@pytest.fixture
+def switch():
+    """numpy's setter, with the advice on before each test and numpy's state restored after."""
+    setter = memory._switch()
+    assert setter is not None, "numpy >= 1.24 (setup.py) has _set_madvise_hugepage"
+    before = setter(True)
+    yield setter
+    setter(before)
+
+
+def test_the_advice_is_off_inside_the_block_and_restored_after(monkeypatch, switch) -> None:
+    monkeypatch.delenv(ENV, raising=False)
+    with no_hugepage_advice() as changed:
+        assert changed
+        assert switch(False) is False  # the state inside the block was off
+    assert switch(True) is True  # and on again after it
+
+
+def test_the_advice_is_restored_when_the_block_raises(monkeypatch, switch) -> None:
+    monkeypatch.delenv(ENV, raising=False)
+    with pytest.raises(RuntimeError), no_hugepage_advice():
+        raise RuntimeError("boom")
+    assert switch(True) is True
+
+
+def test_nested_blocks_restore_the_outer_state(monkeypatch, switch) -> None:
+    monkeypatch.delenv(ENV, raising=False)
+    with no_hugepage_advice():
+        with no_hugepage_advice():
+            pass
+        assert switch(False) is False  # still off: the inner block restored "off"
+    assert switch(True) is True
+
+
+@pytest.mark.parametrize("value", ["0", "1"])
+def test_the_users_environment_variable_wins(monkeypatch, switch, value) -> None:
+    monkeypatch.setenv(ENV, value)
+    with no_hugepage_advice() as changed:
+        assert not changed
+        assert switch(True) is True  # untouched: still what it was before the block
+
+
+def test_read_columns_reads_without_the_advice(monkeypatch, switch) -> None:
+    monkeypatch.delenv(ENV, raising=False)
+    seen: list[bool] = []
+
+    def probe(*_args: object) -> dict[str, object]:
+        previous = switch(False)
+        switch(previous)
+        seen.append(previous)
+        return {}
+
+    monkeypatch.setattr(columns, "_read_columns", probe)
+    assert columns.read_columns(None, {}) == {}  # type: ignore[arg-type]
+    assert seen == [False]
+    assert switch(True) is True
