@@ -279,10 +279,10 @@ def _assert_identical(a, b) -> None:
                 assert x == y, (topic, name)
 
 
-def _dying_work(i: int):
+def _dying_work(i: int, slot: int):
     if i == 3:
         os._exit(3)  # a worker killed mid-run: the pool breaks
-    return _ORIGINAL_WORK(i)
+    return _ORIGINAL_WORK(i, slot)
 
 
 @pytest.fixture
@@ -290,8 +290,44 @@ def small_batches(monkeypatch):
     monkeypatch.setattr(columns_mod, "BATCH_BYTES", 8192)
 
 
+@pytest.fixture(params=["default", "every_array", "tiny_slabs"])
+def slab_use(request, monkeypatch):
+    """How the workers' arrays travel: as the reader sets it; every array through a slab;
+    slabs so small that most arrays go through the pipe, some through the slab."""
+    from tvsmc_ros.bag import slabs
+
+    if request.param == "every_array":
+        monkeypatch.setattr(slabs, "MIN_BYTES", 0)
+    elif request.param == "tiny_slabs":
+        monkeypatch.setattr(slabs, "MIN_BYTES", 1)
+        monkeypatch.setattr(columns_mod, "SLAB_MIN_BYTES", 600)
+        monkeypatch.setattr(columns_mod, "SLAB_MAX_BYTES", 600)
+    seen = {"slab": 0, "pipe": 0}
+    original = slabs.Slabs.unpack
+
+    def count(self, slot, obj, *, copy):  # the parent's side: what came which way
+        def leaf(x):
+            if isinstance(x, slabs.SlabRef):
+                seen["slab"] += 1
+            elif isinstance(x, np.ndarray):
+                seen["pipe"] += 1
+            return x
+
+        slabs._walk(obj, leaf)
+        return original(self, slot, obj, copy=copy)
+
+    monkeypatch.setattr(slabs.Slabs, "unpack", count)
+    yield request.param, seen
+    if request.param != "default":  # small test bags: the default may send all by pipe
+        assert seen["slab"] > 0
+    if request.param == "every_array":
+        assert seen["pipe"] == 0
+    if request.param == "tiny_slabs":
+        assert seen["pipe"] > 0
+
+
 @pytest.mark.parametrize("kind", ["mcap_ros2"])
-def test_parallel_equals_serial_bit_for_bit(many_chunks, small_batches, kind) -> None:
+def test_parallel_equals_serial_bit_for_bit(many_chunks, small_batches, slab_use, kind) -> None:
     def keep(labels):
         return slice(0, 4) if any(lab.startswith("fields=") for lab in labels) else None
 
@@ -378,7 +414,7 @@ def test_corrupt_chunk_same_error_serial_and_parallel(
 
 
 def test_out_of_order_reference_windows_parallel_equals_serial(
-    tmp_path, small_batches, monkeypatch
+    tmp_path, small_batches, slab_use, monkeypatch
 ) -> None:
     # windows whose header stamps go back in time (or repeat) across batches: the workers'
     # pre-trimmed batches cannot follow on, and the rest is read serially, in order

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from tvsmc_ros.bag.memory import no_hugepage_advice
 from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans, row_view
+from tvsmc_ros.bag.slabs import Slabs
 
 __all__ = [
     "JOINT_STATE",
@@ -1237,17 +1238,23 @@ class _Recorder:
 
 _JOB: _Job | None = None
 """The job of the running pool, inherited by its forked workers."""
+_SLABS: Slabs | None = None
+"""The running pool's shared slabs (one per batch in flight), inherited by its workers."""
+SLAB_MIN_BYTES = 4 << 20
+SLAB_MAX_BYTES = 64 << 20
+"""Bytes per slab: twice the largest batch, within these bounds (an array that does not fit
+goes through the pipe instead, see :mod:`tvsmc_ros.bag.slabs`)."""
 _POOL_LOCK = threading.Lock()
 _WORKER: dict[str, object] = {}
 
 
-def _work(i: int) -> tuple[Calls, BagError | None] | None:
+def _work(i: int, slot: int) -> tuple[Calls, BagError | None] | None:
     """Worker: decode unit ``i`` of the inherited job into prepared rows per topic, and the
     error that stopped it (the parent adds the rows, then raises it: the serial order).
     None when a chunk had to be walked (it may declare channels: the parent then reads on
-    serially from this unit)."""
-    job = _JOB
-    assert job is not None
+    serially from this unit). The rows' arrays travel in shared slab ``slot``."""
+    job, slabs = _JOB, _SLABS
+    assert job is not None and slabs is not None
     if _WORKER.get("pid") != os.getpid():
         job.bag.reopen()
         _WORKER.clear()
@@ -1271,8 +1278,24 @@ def _work(i: int) -> tuple[Calls, BagError | None] | None:
                     if trimmed is not None:
                         per[-1] = (topic, "trimmed", trimmed)
     except BagError as exc:
-        return out, exc
-    return out, None
+        return slabs.pack(slot, out), exc  # type: ignore[return-value]
+    return slabs.pack(slot, out), None  # type: ignore[return-value]
+
+
+def _unpack(job: _Job, slabs: Slabs, slot: int, calls: Calls) -> Calls:
+    """A worker's rows with their arrays taken from slab ``slot``: views for the collectors
+    that copy what they are given (the slab is free again once the rows are handed over),
+    copies for the reference windows, which keep their latest window until the next batch."""
+    out: Calls = []
+    for per in calls:
+        rows: list[tuple[str, str, list[Item] | Item]] = []
+        for topic, kind, payload in per:
+            keeps = isinstance(job.sinks[topic], _TrajectorySink)
+            taken = slabs.unpack(slot, payload, copy=keeps)
+            assert isinstance(taken, list | tuple)
+            rows.append((topic, kind, taken))
+        out.append(rows)
+    return out
 
 
 def _replay(job: _Job, calls: Calls) -> bool:
@@ -1303,45 +1326,53 @@ def _replay(job: _Job, calls: Calls) -> bool:
 def _run_parallel(job: _Job, n_workers: int) -> int:
     """Read the job's units with ``n_workers`` forked workers; the number of units done (the
     caller reads the rest serially: all of them when no pool could be started)."""
-    global _JOB
+    global _JOB, _SLABS
     if not _POOL_LOCK.acquire(blocking=False):  # another thread's pool owns _JOB: serial
         return 0
-    _JOB = job
+    in_flight = _AHEAD * n_workers
+    largest = max((u[2] for u in job.units), default=0)
     try:
+        slabs = Slabs(in_flight, min(max(2 * largest, SLAB_MIN_BYTES), SLAB_MAX_BYTES))
+        _JOB, _SLABS = job, slabs
         pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("fork"))
     except (OSError, ValueError, ImportError, NotImplementedError):
-        _JOB = None
+        _JOB = _SLABS = None
         _POOL_LOCK.release()
         return 0
-    pending: dict[int, Future[tuple[Calls, BagError | None] | None]] = {}
+    pending: dict[int, tuple[Future[tuple[Calls, BagError | None] | None], int]] = {}
+    free = list(range(in_flight))
     todo = iter([i for i, u in enumerate(job.units) if u[1] is not None])
     try:
         for i, unit in enumerate(job.units):
             try:
-                while len(pending) < _AHEAD * n_workers:
+                while free:
                     k = next(todo, None)
                     if k is None:
                         break
-                    pending[k] = pool.submit(_work, k)
+                    slot = free.pop()
+                    pending[k] = (pool.submit(_work, k, slot), slot)
                 if unit[1] is None:  # messages outside chunks: read here, in order
                     for chunk in _load(job.bag, unit, list(job.sinks)):
                         _replay_chunk(job, chunk)
                     continue
-                calls = pending.pop(i).result()
+                fut, slot = pending.pop(i)
+                calls = fut.result()
             except (BrokenProcessPool, OSError):
                 return i
             if calls is None:
                 return i
-            if not _replay(job, calls[0]):
+            handed = _replay(job, _unpack(job, slabs, slot, calls[0]))
+            free.append(slot)  # the collectors copied the views: the slab is free again
+            if not handed:
                 return i
             if calls[1] is not None:
                 raise calls[1]
         return len(job.units)
     finally:
-        for fut in pending.values():
+        for fut, _slot in pending.values():
             fut.cancel()
         pool.shutdown(wait=True, cancel_futures=True)
-        _JOB = None
+        _JOB = _SLABS = None
         _POOL_LOCK.release()
 
 
