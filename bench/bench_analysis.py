@@ -12,7 +12,9 @@ Then, in a fresh subprocess (so peak RSS is that of the reading alone):
   decoder, per message on the raw bytes (I/O not counted: favours the baselines).
 
 Ours is measured twice: serial (``workers=0``) and automatic (forked worker processes on a
-large bag; peak RSS of this process and of the largest worker reported apart). All four
+large bag; peak RSS of this process and of the largest worker reported apart). And a third
+time as the user gets it: ``analyze_bag``, what ``tvsmc analyze`` computes (all four topics,
+the series aligned, the reference interpolated, the metrics), printing aside. All four
 measurements run ``--repeat`` rounds, interleaved, and the best of each is compared (on a
 shared machine the load varies within a run); CPU seconds are reported too (workers included).
 
@@ -418,6 +420,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
     """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from tvsmc_ros.bag.columns import JOINT_STATE, MULTI_ARRAY, TRAJECTORY, read_columns
+    from tvsmc_ros.bag.memory import no_hugepage_advice
     from tvsmc_ros.bag.reader import open_bag
     from tvsmc_ros.core.metrics import compute_metrics
 
@@ -428,7 +431,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
 
     t_start = time.perf_counter()
     cpu_start = time.process_time()
-    with open_bag(path) as bag:
+    with no_hugepage_advice(), open_bag(path) as bag:  # as analyze_bag runs the reader
         total = sum(t.count for t in bag.topics().values())
         cols = read_columns(
             bag,
@@ -441,13 +444,13 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
             keep={"/tvsmc/diagnostics": keep_rows},
             workers=workers,
         )
-    t_read = time.perf_counter() - t_start
-    diag = cols["/tvsmc/diagnostics"]
-    data = diag.data.reshape(-1, 3, N_JOINTS)
-    t = diag.stamp_ns / 1e9
-    m = compute_metrics(
-        t, data[:, 0], data[:, 1], tf=1.0, tau_max=50.0, t0=0.0, saturated=data[:, 2]
-    )
+        t_read = time.perf_counter() - t_start
+        diag = cols["/tvsmc/diagnostics"]
+        data = diag.data.reshape(-1, 3, N_JOINTS)
+        t = diag.stamp_ns / 1e9
+        m = compute_metrics(
+            t, data[:, 0], data[:, 1], tf=1.0, tau_max=50.0, t0=0.0, saturated=data[:, 2]
+        )
     elapsed = time.perf_counter() - t_start
     cpu = time.process_time() - cpu_start
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -471,6 +474,33 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
             if hasattr(c, f)
         )
         / 1e6,
+    }
+
+
+def measure_analyze(path: Path) -> dict[str, float]:
+    """What ``tvsmc analyze BAG`` computes, timed: ``analyze_bag`` (the four topics read, the
+    series aligned on the diagnostics' stamps, the reference interpolated, the metrics, the
+    grid's missing samples), without printing. Messages: all of the bag's."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tvsmc_ros.analysis.report import analyze_bag
+    from tvsmc_ros.bag.reader import open_bag
+
+    with open_bag(path) as bag:
+        total = sum(t.count for t in bag.topics().values())
+    t_start, cpu_start = time.perf_counter(), time.process_time()
+    r = analyze_bag(path)
+    elapsed = time.perf_counter() - t_start
+    cpu = time.process_time() - cpu_start
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu += children.ru_utime + children.ru_stime
+    return {
+        "messages": float(total),
+        "seconds_total": elapsed,
+        "msgs_per_s": total / elapsed,
+        "cpu_s": cpu,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "iae_joint1": float(r.metrics.iae[0]),
+        "isv_joint1": float(r.metrics.isv[0]),
     }
 
 
@@ -568,7 +598,7 @@ def _child(mode: str, path: Path, n: int) -> dict[str, float]:
     return json.loads(res.stdout)
 
 
-_MODES = ("ours_serial", "ours", "rosbags", "mcap_ros2", "ceiling")
+_MODES = ("ours_serial", "ours", "analyze", "rosbags", "mcap_ros2", "ceiling")
 
 
 def _describe(mode: str, f: dict[str, float]) -> str:
@@ -577,6 +607,13 @@ def _describe(mode: str, f: dict[str, float]) -> str:
             f"ceiling: decompression + CRC only, no decoding, {os.cpu_count()} threads: "
             f"{f['mb']:,.0f} MB in {f['seconds']:.2f} s = {f['msgs_per_s']:,.0f} msgs/s; "
             f"load {f['load']:.1f}"
+        )
+    if mode == "analyze":
+        return (
+            f"tvsmc analyze's analyze_bag (read, align, metrics): {f['messages']:,.0f} messages "
+            f"in {f['seconds_total']:.2f} s (CPU {f['cpu_s']:.2f} s) = {f['msgs_per_s']:,.0f} "
+            f"msgs/s, peak RSS {f['peak_rss_mb']:.0f} MB; IAE1 {f['iae_joint1']:.6g} rad s, "
+            f"ISV1 {f['isv_joint1']:.6g}; load {f['load']:.1f}"
         )
     if mode == "rosbags":
         what = "rosbags deserialize_cdr per message (I/O excluded)"
@@ -623,6 +660,7 @@ def main(argv: list[str] | None = None) -> int:
             "ours_serial": lambda: measure_ours(args.bag, workers=0),
             "rosbags": lambda: measure_rosbags(args.bag, args.sample),
             "mcap_ros2": lambda: measure_mcap_ros2(args.bag, args.sample),
+            "analyze": lambda: measure_analyze(args.bag),
             "ceiling": lambda: measure_ceiling(args.bag),
         }[args.child]
         print(json.dumps(fn()))
@@ -653,7 +691,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {_describe(mode, best[mode])}")
     base = max(best["rosbags"]["msgs_per_s"], best["mcap_ros2"]["msgs_per_s"])
     base_cpu = max(best["rosbags"]["msgs_per_cpu_s"], best["mcap_ros2"]["msgs_per_cpu_s"])
-    for mode in ("ours_serial", "ours"):
+    for mode in ("ours_serial", "ours", "analyze"):
         f = best[mode]
         print(
             f"ratio {mode} / faster baseline = {f['msgs_per_s'] / base:.1f}x wall-clock, "
@@ -664,12 +702,13 @@ def main(argv: list[str] | None = None) -> int:
         f"ceiling / faster baseline = {ceiling / base:.1f}x: no decoder of these chunks can "
         f"beat it here; ours = {best['ours']['msgs_per_s'] / ceiling:.0%} of the ceiling"
     )
-    ratio = best["ours"]["msgs_per_s"] / base
-    print(
-        f"ratio ours / faster baseline = {ratio:.1f}x (target >= 50x): "
-        f"{'MET' if ratio >= 50 else 'NOT MET'}; load average now {os.getloadavg()[0]:.1f} on "
-        f"{os.cpu_count()} CPUs"
-    )
+    for mode, what in (("ours", "column reader + metrics"), ("analyze", "tvsmc analyze")):
+        ratio = best[mode]["msgs_per_s"] / base
+        print(
+            f"ratio {what} / faster baseline = {ratio:.1f}x (target >= 50x): "
+            f"{'MET' if ratio >= 50 else 'NOT MET'}"
+        )
+    print(f"load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     return 0
 
 

@@ -20,7 +20,8 @@ trajectory_msgs/msg/JointTrajectory (preview windows) and rosgraph_msgs/msg/Cloc
 
 Large bags are read by forked worker processes (decompression and decoding of batches of
 chunks), their rows handed to the collectors in bag order by the calling process, so serial and
-parallel reading give identical columns (see :func:`read_columns`).
+parallel reading give identical columns (see :func:`read_columns`). The rows' arrays come back
+through shared slabs, not the pool's pipe (:mod:`tvsmc_ros.bag.slabs`).
 Memory: per process one batch of decompressed chunks (a few in flight on the parallel path)
 plus the columns kept, which are preallocated from the topics' message counts.
 """
