@@ -463,3 +463,32 @@ def test_prefetch_keeps_bag_order_and_surfaces_errors_in_place(monkeypatch) -> N
     assert got == [f"u{i}c{k}" for i in range(5) for k in (0, 1)]
     ok = [(i, (0,), 0) for i in range(4) if i != 5]
     assert list(columns._prefetched(None, ok, [])) == [f"u{i}c0" for i in range(4)]  # type: ignore[arg-type]
+
+
+def test_rows_are_preallocated_from_the_count_and_grow_past_it() -> None:
+    rows = columns_mod._Rows(capacity=5000)
+    rows.fortran.add("f")
+    rows.add(c=np.ones((3000, 2)), f=np.ones((3000, 2)))
+    assert rows.cols["c"].shape == (5000, 2) and rows.cols["f"].shape == (5000, 2)
+    rows.add(c=np.zeros((3000, 2)), f=np.zeros((3000, 2)))  # past the count: doubled
+    assert rows.cols["c"].shape == (10_000, 2)
+    for key in ("c", "f"):
+        got = rows.get(key, np.empty((0, 2)))
+        assert got.shape == (6000, 2) and got[:3000].all() and not got[3000:].any()
+        assert got.flags["F_CONTIGUOUS" if key == "f" else "C_CONTIGUOUS"]
+
+
+def test_rows_start_small_where_the_reservation_is_refused(monkeypatch) -> None:
+    real_empty = np.empty
+
+    def refusing(shape, *args, **kwargs):
+        if (shape[0] if isinstance(shape, tuple) else shape) > 100_000:
+            raise MemoryError("no such reservation here")
+        return real_empty(shape, *args, **kwargs)
+
+    monkeypatch.setattr(columns_mod.np, "empty", refusing)
+    rows = columns_mod._Rows(capacity=10**9)  # a count a corrupt summary may claim
+    rows.add(x=np.arange(10.0))
+    assert rows.cols["x"].shape == (1024,)
+    rows.add(x=np.arange(2000.0))
+    assert np.array_equal(rows.get("x", np.empty(0)), np.r_[np.arange(10.0), np.arange(2000.0)])

@@ -34,15 +34,19 @@ _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab
 def _envelope(
     t: NDArray[np.float64], y: NDArray[np.float64], max_points: int = MAX_POINTS
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Min/max envelope of ``y`` (N,) in buckets, at most ``max_points`` points."""
+    """Min/max envelope of ``y`` (N,) in buckets, at most ``max_points`` points (NaN where a
+    bucket holds NaN only)."""
     n = t.size
     if n <= max_points:
         return t, y
     b = int(np.ceil(n / (max_points // 2)))
     m = n // b
     tb = t[: m * b].reshape(m, b)
-    yb = y[: m * b].reshape(m, b)
-    lo, hi = np.nanmin(yb, axis=1), np.nanmax(yb, axis=1)
+    # One contiguous copy first (a diagnostics row is a strided view of its block), then
+    # fmin/fmax, which skip NaN like nanmin/nanmax without their masked copies: the same
+    # values at about half the time on 3.6 M samples.
+    yb = np.ascontiguousarray(y[: m * b]).reshape(m, b)
+    lo, hi = np.fmin.reduce(yb, axis=1), np.fmax.reduce(yb, axis=1)
     tt = np.repeat(tb[:, b // 2], 2)
     yy = np.empty(2 * m)
     yy[0::2], yy[1::2] = lo, hi
@@ -202,12 +206,14 @@ def _estimates(r: BagReport) -> Figure | None:
         ax.set_visible(False)
     for i, k in enumerate(names):
         ax = axes.ravel()[i]
-        row = s.fields[k]
-        same = row.shape[1] == 1 or np.allclose(row, row[:, :1], equal_nan=True)
+        # per joint, contiguous: np.allclose(row, row[:, :1]) on the strided (N, n) view of
+        # the diagnostics block took 0.8 s per estimate on a 1-hour bag, this 0.1 s
+        joint = [np.ascontiguousarray(s.fields[k][:, j]) for j in range(s.fields[k].shape[1])]
+        same = all(np.allclose(c, joint[0], equal_nan=True) for c in joint[1:])
         symbol, unit = _ESTIMATE_UNITS.get(k, (k, "-"))
-        for j in range(1 if same else row.shape[1]):
+        for j in range(1 if same else len(joint)):
             label = symbol if same else f"{symbol} joint {j + 1}"
-            _plot(ax, t, row[:, j], color=_COLOURS[j % len(_COLOURS)], lw=1.1, label=label)
+            _plot(ax, t, joint[j], color=_COLOURS[j % len(_COLOURS)], lw=1.1, label=label)
         ax.set_ylabel(f"{symbol} [{unit}]")
         ax.legend(loc="best", fontsize=8)
     return fig

@@ -139,6 +139,14 @@ def _label_value(labels: Sequence[str], key: str) -> str | None:
     return None
 
 
+def _every_value(_labels: tuple[str, ...]) -> slice:
+    """Every diagnostics value, as a selection: the reader then stores them column-major, so
+    each field of each joint is contiguous. A 1-hour bag's block is (3.6 M, 2F) values; a row
+    of it read across the C-ordered block costs a cache miss per sample (about 40 ms per
+    joint and field, against 3 ms contiguous), and the plots and metrics read each one."""
+    return slice(None)
+
+
 def _diagnostics_rows(
     cols: MultiArrayColumns, source: str
 ) -> tuple[dict[str, NDArray[np.float64]], str | None, dict[str, str]]:
@@ -153,8 +161,9 @@ def _diagnostics_rows(
             f"{source}: diagnostics carry {cols.data.shape[1]} values for "
             f"{len(names)} fields x {n} joints"
         )
-    block = cols.data.reshape(-1, len(names), n)
-    rows = {name: block[:, i, :] for i, name in enumerate(names)}
+    # data[:, i*n + j] is field i of joint j (dim 0 "fields" has stride F*n, dim 1 "joints"
+    # stride n): each field is a block of n columns.
+    rows = {name: cols.data[:, i * n : (i + 1) * n] for i, name in enumerate(names)}
     extra = {
         lab.split("=", 1)[0]: lab.split("=", 1)[1]
         for lab in cols.labels
@@ -262,6 +271,7 @@ def _series(bag: Bag, tn: TopicNames, source: str) -> Series:
             tn.commands: MULTI_ARRAY,
             tn.diagnostics: MULTI_ARRAY,
         },
+        keep={tn.diagnostics: _every_value},
     )
     js = cols.get(tn.joint_states)
     diag = cols.get(tn.diagnostics)

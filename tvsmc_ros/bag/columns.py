@@ -559,9 +559,13 @@ def _stamp_ns(arrays: Arrays, name: str = "stamp") -> NDArray[np.int64]:
 
 
 _I64_MAX = np.iinfo(np.int64).max
-_ROWS_MAX_PREALLOC = 512 << 20
+_ROWS_MAX_PREALLOC = 2 << 30
 """Largest column preallocated from a message count [bytes]; beyond, columns grow by doubling
-(a count comes from the bag's summary, which a corrupt file may overstate)."""
+(a count comes from the bag's summary, which a corrupt file may overstate). The reservation is
+virtual: pages the rows never reach are never touched. 2 GiB holds the 1-hour bench bag's
+largest column (all diagnostics values, 0.92 GB), which 512 MiB did not: its growth copied
+0.5 GB, and a Fortran-ordered column a further 0.9 GB to trim (session 12). Where a machine
+refuses the reservation, the column starts small and grows."""
 
 
 class _Rows:
@@ -586,7 +590,10 @@ class _Rows:
                 row_bytes = max(v.dtype.itemsize * int(np.prod(v.shape[1:], dtype=np.int64)), 1)
                 cap = max(min(self.capacity, _ROWS_MAX_PREALLOC // row_bytes), m, 1024)
                 order = "F" if k in self.fortran else "C"
-                col = np.empty((cap, *v.shape[1:]), dtype=v.dtype, order=order)
+                try:
+                    col = np.empty((cap, *v.shape[1:]), dtype=v.dtype, order=order)
+                except MemoryError:  # a small machine refusing the reservation: grow instead
+                    col = np.empty((max(m, 1024), *v.shape[1:]), dtype=v.dtype, order=order)
                 self.cols[k] = col
             elif n + m > col.shape[0]:
                 order = "F" if k in self.fortran else "C"
