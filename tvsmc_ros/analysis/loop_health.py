@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tvsmc_ros.bag.reader import Bag
+from tvsmc_ros.core.json_numbers import finite_or_none
 from tvsmc_ros.nodes.cdr import CdrError
 from tvsmc_ros.nodes.loop_diagnostics import (
     ERROR,
@@ -76,15 +77,11 @@ class LoopHealthSummary:
         return {
             "reports": self.reports,
             "levels": {"ok": self.ok, "warn": self.warn, "error": self.error},
-            "totals": {key: _json_number(value) for key, value in self.totals.items()},
-            "missed_fraction": _json_number(self.missed_fraction),
-            "on_time_fraction": _json_number(self.on_time_fraction),
+            "totals": {key: finite_or_none(value) for key, value in self.totals.items()},
+            "missed_fraction": finite_or_none(self.missed_fraction),
+            "on_time_fraction": finite_or_none(self.on_time_fraction),
             "unreadable": self.unreadable,
         }
-
-
-def _json_number(value: float) -> float | None:
-    return value if math.isfinite(value) else None
 
 
 def _number(status: Status, key: str) -> float:

@@ -24,6 +24,7 @@ from tvsmc_ros.analysis.loop_health import LoopHealthSummary, read_loop_health
 from tvsmc_ros.analysis.series import Series, TopicNames, load_series
 from tvsmc_ros.bag.memory import no_hugepage_advice
 from tvsmc_ros.bag.reader import open_bag
+from tvsmc_ros.core.json_numbers import finite_list
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 
 __all__ = ["BagReport", "analyze_bag", "missing_samples", "render_table", "reports_to_json"]
@@ -92,10 +93,7 @@ class BagReport:
             "largest_gap_s": self.largest_gap_s,
             "plant_loop": None if self.plant_loop is None else self.plant_loop.to_dict(),
             "metrics": self.metrics.to_dict(),
-            "estimates": {
-                k: [float(x) if math.isfinite(x) else None for x in v]
-                for k, v in self.estimates.items()
-            },
+            "estimates": {k: finite_list(v) for k, v in self.estimates.items()},
         }
 
 

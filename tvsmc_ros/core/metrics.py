@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tvsmc_ros.core.json_numbers import finite_list, finite_or_none
+
 __all__ = ["Metrics", "MetricsError", "compute_metrics"]
 
 SATURATION_TOLERANCE = 1e-9
@@ -109,18 +111,18 @@ class Metrics:
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dictionary (NaN and inf become None, thresholds become ``"%g"`` keys)."""
         return {
-            "iae": _clean(self.iae),
-            "isv": _clean(self.isv),
-            "settle_time": {f"{k:g}": _clean(v) for k, v in self.settle_time.items()},
-            "e1_at_tf": _clean(self.e1_at_tf),
-            "max_e1_after_tf": _clean(self.max_e1_after_tf),
-            "peak_tau": _clean(self.peak_tau),
-            "saturated_fraction": _clean(self.saturated_fraction),
-            "chattering_index": _clean(self.chattering_index),
-            "window": _clean(self.window),
-            "t0": _clean((self.t0,))[0],
-            "tf": _clean((self.tf,))[0],
-            "tau_max": _clean((self.tau_max,))[0],
+            "iae": finite_list(self.iae),
+            "isv": finite_list(self.isv),
+            "settle_time": {f"{k:g}": finite_list(v) for k, v in self.settle_time.items()},
+            "e1_at_tf": finite_list(self.e1_at_tf),
+            "max_e1_after_tf": finite_list(self.max_e1_after_tf),
+            "peak_tau": finite_list(self.peak_tau),
+            "saturated_fraction": finite_list(self.saturated_fraction),
+            "chattering_index": finite_list(self.chattering_index),
+            "window": finite_list(self.window),
+            "t0": finite_or_none(self.t0),
+            "tf": finite_or_none(self.tf),
+            "tau_max": finite_or_none(self.tau_max),
             "n_samples": self.n_samples,
             "units": {
                 "iae": "rad s",
@@ -134,10 +136,6 @@ class Metrics:
                 "window": "s",
             },
         }
-
-
-def _clean(values: Sequence[float]) -> list[float | None]:
-    return [float(v) if math.isfinite(v) else None for v in values]
 
 
 def _as_2d(name: str, value: ArrayLike, n_rows: int) -> NDArray[np.float64]:

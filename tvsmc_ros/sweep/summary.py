@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from tvsmc_ros.core.batch import BatchResult
+from tvsmc_ros.core.json_numbers import finite_or_none
 
 #: Quantiles reported for each distribution.
 QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
@@ -32,10 +33,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / den
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def _json_float(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def quantiles(values: np.ndarray) -> dict[str, float | None]:
@@ -57,7 +54,7 @@ def quantiles(values: np.ndarray) -> dict[str, float | None]:
         hi = min(lo + 1, v.size - 1)
         w = h - lo
         x = float(v[lo]) if w == 0.0 else float(v[lo] + w * (v[hi] - v[lo]))
-        out[key] = _json_float(x)
+        out[key] = finite_or_none(x)
     return out
 
 

@@ -34,6 +34,7 @@ import numpy as np
 from tvsmc_ros.core.config import ConfigError
 from tvsmc_ros.core.controllers import build_controller
 from tvsmc_ros.core.controllers.tvsmc import INVERSE_NORMS, TVSMCConfig
+from tvsmc_ros.core.json_numbers import json_safe
 from tvsmc_ros.core.metrics import Metrics, MetricsError, compute_metrics
 from tvsmc_ros.core.models import GRAVITY_FORMS
 from tvsmc_ros.core.saturation import SATURATION_FORMS
@@ -229,16 +230,6 @@ def make_run(args: argparse.Namespace) -> tuple[Scenario, dict[str, Any]]:
     return scenario, ctrl
 
 
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    return value
-
-
 def write_csv(path: str, res: SimResult) -> None:
     """One row per control sample: t, then every per-joint series and the scalars."""
     n = res.e1.shape[1]
@@ -372,7 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "wall_time_s": wall,
             "csv": args.csv,
         }
-        print(json.dumps(_json_safe(doc), indent=2, allow_nan=False))
+        print(json.dumps(json_safe(doc), indent=2, allow_nan=False))
     else:
         print_table(scenario, args.controller, ctrl, metrics, wall)
     return 0
