@@ -64,3 +64,36 @@ def test_read_columns_reads_without_the_advice(monkeypatch, switch) -> None:
     assert columns.read_columns(None, {}) == {}  # type: ignore[arg-type]
     assert seen == [False]
     assert switch(True) is True
+
+
+def test_blocks_overlapping_in_two_threads_restore_the_advice_once_both_left(
+    monkeypatch, switch
+) -> None:
+    import threading
+
+    monkeypatch.delenv(ENV, raising=False)
+    a_in, a_out, b_in = threading.Event(), threading.Event(), threading.Event()
+    seen: dict[str, bool] = {}
+
+    def a() -> None:
+        with no_hugepage_advice():
+            a_in.set()
+            b_in.wait(5)
+        a_out.set()
+
+    def b() -> None:
+        a_in.wait(5)
+        with no_hugepage_advice():
+            b_in.set()
+            a_out.wait(5)  # a has left its block; b is still inside its own
+            previous = switch(False)
+            switch(previous)
+            seen["b after a left"] = previous
+
+    threads = [threading.Thread(target=f) for f in (a, b)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    assert seen == {"b after a left": False}  # still off: b's block had not ended
+    assert switch(True) is True  # and on again once both had

@@ -12,12 +12,14 @@ session 12), the compaction stalls varying from one run to the next.
 :func:`no_hugepage_advice` turns the advice off for a block and restores it after. It changes
 nothing when the user set ``NUMPY_MADVISE_HUGEPAGE`` (their choice wins) or when numpy has no
 such switch. The setting is per process and only a hint to the kernel: values never depend on
-it. Worker processes forked inside the block inherit it.
+it. Worker processes forked inside the block inherit it. Blocks may overlap, nested or in
+several threads: the first to enter turns the advice off, the last to leave restores it.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
@@ -26,6 +28,11 @@ import numpy as np
 __all__ = ["ENV", "no_hugepage_advice"]
 
 ENV = "NUMPY_MADVISE_HUGEPAGE"
+_LOCK = threading.Lock()
+_inside = 0
+"""Blocks entered and not yet left, in all threads."""
+_saved = True
+"""The advice before the first of them."""
 
 
 def _switch() -> Callable[[bool], bool] | None:
@@ -48,12 +55,19 @@ def no_hugepage_advice() -> Iterator[bool]:
         Whether the advice was changed (False when ``NUMPY_MADVISE_HUGEPAGE`` is set or numpy
         has no switch for it).
     """
+    global _inside, _saved
     setter = None if ENV in os.environ else _switch()
     if setter is None:
         yield False
         return
-    previous = bool(setter(False))
+    with _LOCK:
+        if _inside == 0:
+            _saved = bool(setter(False))
+        _inside += 1
     try:
         yield True
     finally:
-        setter(previous)
+        with _LOCK:
+            _inside -= 1
+            if _inside == 0:
+                setter(_saved)
