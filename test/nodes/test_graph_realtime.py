@@ -103,6 +103,10 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], list[Status]
             assert said, f"{name} did not log its scheduling\n" + g.log(name)
             if said.group(1) != "refused":
                 assert _policies(g.procs[name].pid) == {os.SCHED_FIFO}, name
+        # The plant's loop thread takes the commands itself, through a hidden helper node
+        # (its own executor); it is in the graph beside the plant.
+        nodes = {name for name, _ns in probe.node.get_node_names_and_namespaces()}
+        assert {"plant", "_plant_commands"} <= nodes, nodes
         if trip is None:
             g.procs["trajectory"].send_signal(signal.SIGINT)
             # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms

@@ -24,7 +24,9 @@ realtime
     intervals with the held command and publishes only the newest sample. An interval is
     integrated as soon as the command answering its first sample is held (*on time*), else
     at its deadline under the command held then (*late*), so each sample goes out at its
-    deadline with no integration between the wake-up and the publish. Stamps are
+    deadline with no integration between the wake-up and the publish. The loop thread takes
+    the commands itself: they are subscribed by a hidden helper node (``_<name>_commands``)
+    whose own executor the loop spins while it waits for the answer. Stamps are
     ROS (system) time on the grid k h (start aligned to a multiple of h), so they fall on the
     trajectory's grid; when the system clock is stepped (NTP, a resumed virtual machine)
     the stamps follow it by whole periods, the integration does not (its time is monotonic).
@@ -55,6 +57,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
@@ -78,7 +81,7 @@ from tvsmc_ros.nodes.common import (
 from tvsmc_ros.nodes.loop_diagnostics import encode_diagnostic_array, loop_status
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
 from tvsmc_ros.nodes.params import declare, declare_realtime_priority, declare_time_mode
-from tvsmc_ros.nodes.process import owned_executor, run_node, spin_loop
+from tvsmc_ros.nodes.process import EXECUTOR_SHUTDOWN_S, owned_executor, run_node, spin_loop
 from tvsmc_ros.nodes.realtime import (
     lower_timer_slack,
     request_realtime_priority,
@@ -109,7 +112,23 @@ class PlantNode(Node):
             self._time_source.detach_node()  # drops the /clock subscription, keeps ROS time on
             self._set_node_time(0)
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_PUB_QOS)
-        self._cmd_sub = self.create_subscription(
+        # Realtime: the commands are taken by the loop thread itself, through a hidden helper
+        # node whose own executor the loop spins while it waits for the answer
+        # (_await_answer). On the node's executor thread they reached the loop one thread
+        # wake-up and one GIL hand-off later: 6 interleaved pairs (bench_realtime), periods
+        # not on time 0.38-0.88 % against 0.77-2.28 % (better in 6 of 6), p99 period error
+        # better in 4 (ARCHITECTURE.md "Time modes").
+        self._cmd_node: Node | None = None
+        self._cmd_executor: Executor | None = None
+        if not self.lockstep:
+            self._cmd_node = rclpy.create_node(
+                f"_{self.get_name()}_commands",
+                namespace=self.get_namespace(),
+                context=self.context,
+            )
+            self._cmd_executor = make_executor()
+            self._cmd_executor.add_node(self._cmd_node)
+        self._cmd_sub = (self._cmd_node or self).create_subscription(
             Float64MultiArray,
             "/effort_controller/commands",
             self._on_command,
@@ -129,7 +148,6 @@ class PlantNode(Node):
         self._held: tuple[int, np.ndarray] | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._answered = threading.Event()  # realtime: the held command changed
         self._start_requested = False
         self._published_ns = -1  # realtime: stamp of the newest published sample [ns]
         self.health = LoopHealth(self.period_ns)  # realtime: overruns and watchdog trips
@@ -330,7 +348,6 @@ class PlantNode(Node):
             with self._lock:
                 if self._held is None or t_ns >= self._held[0]:
                     self._held = (t_ns, tau)
-            self._answered.set()  # the loop may be waiting for this answer (_await_answer)
             return
         t_k = self.k * self.period_ns
         if not self.started or self.done or t_ns != t_k:
@@ -389,8 +406,11 @@ class PlantNode(Node):
 
     def _await_answer(self, t_ns: int, due_ns: int) -> bool:
         """Wait until the held command answers the sample stamped ``t_ns`` [ns] (True) or the
-        monotonic deadline ``due_ns`` [ns] passes (False). Woken by every held command; the
-        held stamp, not the wake-up, decides (a wake-up can be stale)."""
+        monotonic deadline ``due_ns`` [ns] passes (False). The commands are taken here, in the
+        loop thread (the helper node's executor); the held stamp, not the arrival, decides (a
+        command may answer an older sample)."""
+        executor = self._cmd_executor
+        assert executor is not None  # realtime only
         while True:
             with self._lock:
                 if self._held is not None and self._held[0] == t_ns:
@@ -398,8 +418,7 @@ class PlantNode(Node):
             timeout = (due_ns - time.monotonic_ns()) / 1e9
             if timeout <= 0:
                 return False
-            self._answered.wait(timeout)
-            self._answered.clear()
+            executor.spin_once(timeout_sec=timeout)
 
     def _integrate(self, t_ns: int, k: int) -> None:
         """Integrate interval k (from the sample stamped ``t_ns`` [ns]) under the held
@@ -510,12 +529,19 @@ class PlantNode(Node):
         self._js_pub.publish(self._states.encode(t_ns, self.plant.q, self.plant.dq, self.effort))
 
     def close(self) -> None:
-        """Stop the realtime loop thread (if any); called by ``run_node`` before destroy."""
+        """Stop the realtime loop thread (if any), then the commands' helper node (its
+        executor first, RELIABILITY.md D22); called by ``run_node`` before destroy."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             if not self.done:
                 self.get_logger().info(f"realtime: {self.health.summary()}")
+        if self._cmd_executor is not None and (self._thread is None or not self._thread.is_alive()):
+            self._cmd_executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
+            self._cmd_executor = None
+        if self._cmd_node is not None and self._cmd_executor is None:
+            self._cmd_node.destroy_node()
+            self._cmd_node = None
 
 
 def _spin(plant: PlantNode) -> None:
