@@ -115,9 +115,9 @@ class PlantNode(Node):
         # Realtime: the commands are taken by the loop thread itself, through a hidden helper
         # node whose own executor the loop spins while it waits for the answer
         # (_await_answer). On the node's executor thread they reached the loop one thread
-        # wake-up and one GIL hand-off later: 6 interleaved pairs (bench_realtime), periods
-        # not on time 0.38-0.88 % against 0.77-2.28 % (better in 6 of 6), p99 period error
-        # better in 4 (ARCHITECTURE.md "Time modes").
+        # wake-up and one GIL hand-off later: 18 interleaved pairs (bench_realtime), periods
+        # not on time median 0.51 % against 0.77 % (better in 14), p99 period error about
+        # the same (ARCHITECTURE.md "Performance", session 12).
         self._cmd_node: Node | None = None
         self._cmd_executor: Executor | None = None
         if not self.lockstep:
