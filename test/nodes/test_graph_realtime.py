@@ -103,10 +103,16 @@ def _trial(tmp: Path, ros_env: dict[str, str]) -> tuple[list[dict], list[Status]
             assert said, f"{name} did not log its scheduling\n" + g.log(name)
             if said.group(1) != "refused":
                 assert _policies(g.procs[name].pid) == {os.SCHED_FIFO}, name
+
         # The plant's loop thread takes the commands itself, through a hidden helper node
-        # (its own executor); it is in the graph beside the plant.
-        nodes = {name for name, _ns in probe.node.get_node_names_and_namespaces()}
-        assert {"plant", "_plant_commands"} <= nodes, nodes
+        # (its own executor); it is in the graph beside the plant. The graph's node list
+        # comes from discovery and can lag the data (a CI run saw none of the plant's nodes
+        # yet while its states arrived): wait for it, at most 10 s.
+        def nodes() -> set[str]:
+            return {name for name, _ns in probe.node.get_node_names_and_namespaces()}
+
+        probe.spin_until(lambda: {"plant", "_plant_commands"} <= nodes(), timeout=10.0)
+        assert {"plant", "_plant_commands"} <= nodes(), nodes()
         if trip is None:
             g.procs["trajectory"].send_signal(signal.SIGINT)
             # The hold is a new manoeuvre (t_manoeuvre restarts; a state gap under load re-arms
