@@ -536,10 +536,12 @@ class PlantNode(Node):
             self._thread.join(timeout=2.0)
             if not self.done:
                 self.get_logger().info(f"realtime: {self.health.summary()}")
-        if self._cmd_executor is not None and (self._thread is None or not self._thread.is_alive()):
+        if self._thread is not None and self._thread.is_alive():
+            return  # still spinning the helper's executor: both are left to the process exit
+        if self._cmd_executor is not None:
             self._cmd_executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
             self._cmd_executor = None
-        if self._cmd_node is not None and self._cmd_executor is None:
+        if self._cmd_node is not None:
             self._cmd_node.destroy_node()
             self._cmd_node = None
 
