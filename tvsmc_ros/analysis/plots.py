@@ -42,7 +42,8 @@ def _envelope(
     b = int(np.ceil(n / (max_points // 2)))
     m = n // b
     tb = t[: m * b].reshape(m, b)
-    # One contiguous copy first (a diagnostics row is a strided view of its block), then
+    # One contiguous copy first (a no-op for a contiguous series; a column of a C-ordered
+    # (N, n) block such as q_d is strided), then
     # fmin/fmax, which skip NaN like nanmin/nanmax without their masked copies: the same
     # values at about half the time on 3.6 M samples.
     yb = np.ascontiguousarray(y[: m * b]).reshape(m, b)
@@ -206,8 +207,9 @@ def _estimates(r: BagReport) -> Figure | None:
         ax.set_visible(False)
     for i, k in enumerate(names):
         ax = axes.ravel()[i]
-        # per joint, contiguous: np.allclose(row, row[:, :1]) on the strided (N, n) view of
-        # the diagnostics block took 0.8 s per estimate on a 1-hour bag, this 0.1 s
+        # per joint, contiguous (the analysis reads the diagnostics column-major, so these
+        # are views): np.allclose(row, row[:, :1]) on an (N, n) row took 0.8 s per estimate
+        # on a 1-hour bag, this 0.1 s
         joint = [np.ascontiguousarray(s.fields[k][:, j]) for j in range(s.fields[k].shape[1])]
         same = all(np.allclose(c, joint[0], equal_nan=True) for c in joint[1:])
         symbol, unit = _ESTIMATE_UNITS.get(k, (k, "-"))
