@@ -412,6 +412,19 @@ _ROS2MSG = {
 # -- measurements (run in a fresh process) ------------------------------------------------------
 
 
+def _cpu_since(cpu_start: float) -> float:
+    """CPU seconds of this process since ``cpu_start`` (``time.process_time()``) plus all of
+    its reaped child processes' (the reader's workers; each measurement runs in a fresh
+    process, so the children are its own)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() - cpu_start + children.ru_utime + children.ru_stime
+
+
+def _peak_rss_mb(who: int) -> float:
+    """Peak RSS [MB] of this process (``RUSAGE_SELF``) or of its largest reaped child."""
+    return resource.getrusage(who).ru_maxrss / 1024.0
+
+
 def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
     """Column decoding of the whole bag + metrics; returns figures.
 
@@ -452,19 +465,14 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
             t, data[:, 0], data[:, 1], tf=1.0, tau_max=50.0, t0=0.0, saturated=data[:, 2]
         )
     elapsed = time.perf_counter() - t_start
-    cpu = time.process_time() - cpu_start
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu += children.ru_utime + children.ru_stime  # the worker processes (reaped by now)
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    workers_rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     return {
         "messages": float(total),
         "seconds_read": t_read,
         "seconds_total": elapsed,
         "msgs_per_s": total / elapsed,
-        "cpu_s": cpu,
-        "peak_rss_mb": rss_mb,
-        "peak_rss_workers_mb": workers_rss_mb,
+        "cpu_s": _cpu_since(cpu_start),
+        "peak_rss_mb": _peak_rss_mb(resource.RUSAGE_SELF),
+        "peak_rss_workers_mb": _peak_rss_mb(resource.RUSAGE_CHILDREN),
         "iae_joint1": m.iae[0],
         "isv_joint1": m.isv[0],
         "output_mb": sum(
@@ -490,15 +498,12 @@ def measure_analyze(path: Path) -> dict[str, float]:
     t_start, cpu_start = time.perf_counter(), time.process_time()
     r = analyze_bag(path)
     elapsed = time.perf_counter() - t_start
-    cpu = time.process_time() - cpu_start
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu += children.ru_utime + children.ru_stime
     return {
         "messages": float(total),
         "seconds_total": elapsed,
         "msgs_per_s": total / elapsed,
-        "cpu_s": cpu,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "cpu_s": _cpu_since(cpu_start),
+        "peak_rss_mb": _peak_rss_mb(resource.RUSAGE_SELF),
         "iae_joint1": float(r.metrics.iae[0]),
         "isv_joint1": float(r.metrics.isv[0]),
     }

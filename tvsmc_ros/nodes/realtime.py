@@ -5,22 +5,21 @@ optional and reported when refused:
 
 * ``lower_timer_slack``: the kernel may delay a sleeping thread's wake-up by its timer slack
   (50 µs by default); 1 µs makes ``sleep`` until a deadline precise.
-* ``realtime_scheduling(priority)``: ``SCHED_FIFO`` at ``priority`` (1-99) for the *calling
-  thread* (Linux applies ``sched_setscheduler(0, ...)`` to the calling task), as
-  ros2_control's controller manager does for its update loop (``thread_priority``, 50). Needs
-  CAP_SYS_NICE or an ``rtprio`` limit (``/etc/security/limits.conf``); without them it is
-  refused and the loop runs at normal priority. The kernel's RT throttling
-  (``sched_rt_runtime_us``, 95 % by default) keeps a runaway FIFO thread from freezing the
-  machine.
-* ``process_realtime_scheduling(priority)``: the same for *every thread of the process* at
-  the time of the call (``/proc/self/task``, like ``chrt -a -p``), the middleware's included;
-  threads started later inherit it (``pthread_create``'s default). This is what the nodes'
-  ``realtime_priority`` does: a state reaches the controller, and a command the plant, through
-  Fast DDS's receive threads and the executor thread, so all of them are on the control path.
-  Measured (``bench/bench_realtime.py``, 4 interleaved pairs, priority 10): with every thread
-  of plant and controller under SCHED_FIFO, 98.3-99.7 % of the periods on time and a p99
-  period error 0.40-0.75x the bare timer's, against 93.2-97.0 % and 0.93-1.68x with only the
-  plant's loop thread and the controller's executor thread (docs/ARCHITECTURE.md, session 11).
+* ``process_realtime_scheduling(priority)``: ``SCHED_FIFO`` at ``priority`` (1-99) for
+  *every thread of the process* at the time of the call (``/proc/self/task``, like
+  ``chrt -a -p``), the middleware's included; threads started later inherit it
+  (``pthread_create``'s default). This is what the nodes' ``realtime_priority`` does (50 by
+  default, as ros2_control's controller manager's ``thread_priority``): a state reaches the
+  controller, and a command the plant, through Fast DDS's receive threads and the executor
+  thread, so all of them are on the control path. Needs CAP_SYS_NICE or an ``rtprio`` limit
+  (``/etc/security/limits.conf``); without them it is refused and the process runs at normal
+  priority. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) keeps a
+  runaway FIFO thread from freezing the machine. Measured (``bench/bench_realtime.py``, 4
+  interleaved pairs, priority 10): with every thread of plant and controller under
+  SCHED_FIFO, 98.3-99.7 % of the periods on time and a p99 period error 0.40-0.75x the bare
+  timer's, against 93.2-97.0 % and 0.93-1.68x with only the plant's loop thread and the
+  controller's executor thread (docs/ARCHITECTURE.md, session 11). The one-thread variant
+  used before that was removed in session 13 (no caller left).
 * ``GIL_SWITCH_INTERVAL_S``: a thread waiting for the GIL asks the holder to drop it after
   ``sys.getswitchinterval()`` (5 ms by default); a 1 kHz loop sharing its process with an
   executor thread needs the hand-off well under a period.
@@ -37,7 +36,6 @@ __all__ = [
     "GIL_SWITCH_INTERVAL_S",
     "lower_timer_slack",
     "process_realtime_scheduling",
-    "realtime_scheduling",
     "request_realtime_priority",
     "shorten_gil_switch_interval",
 ]
@@ -77,19 +75,6 @@ def _set_fifo(tid: int, priority: int) -> str | None:
     except OSError as exc:
         return f"SCHED_FIFO priority {priority} refused ({exc}); running at normal priority"
     return None
-
-
-def realtime_scheduling(priority: int) -> str | None:
-    """Put the calling thread under SCHED_FIFO at ``priority`` (1-99); 0 leaves it alone.
-
-    Returns None on success (or for 0), else why it was refused (the thread keeps its
-    normal scheduling).
-    """
-    if priority <= 0:
-        return None
-    if not _fifo_available():
-        return _UNAVAILABLE
-    return _set_fifo(0, priority)
 
 
 def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
