@@ -94,8 +94,11 @@ class Witness:
         self.executor.add_node(self.node)
         self.stamps: list[int] = []
         self.node.create_subscription(
-            JointState, "/joint_states", lambda d: self.stamps.append(header_stamp(d)),
-            STREAM_QOS, raw=True,
+            JointState,
+            "/joint_states",
+            lambda d: self.stamps.append(header_stamp(d)),
+            STREAM_QOS,
+            raw=True,
         )
         self.trigger = Trigger
         self.start_client = self.node.create_client(Trigger, "/plant/start")
@@ -177,8 +180,10 @@ def main(argv: list[str] | None = None) -> int:
         "realtime_priority": RECORDER_REALTIME_PRIORITY,  # as in tvsmc run --realtime
     }
     params = write_params(out / "params.yaml", ov)
-    print(f"soak: {args.minutes:g} min realtime 1 kHz, ROS_DOMAIN_ID={domain}, output {out}",
-          flush=True)
+    print(
+        f"soak: {args.minutes:g} min realtime 1 kHz, ROS_DOMAIN_ID={domain}, output {out}",
+        flush=True,
+    )
     graph = Graph(params, env=env, nodes=NODES, log_dir=out / "logs")
     witness = Witness()
     rss: dict[str, list[tuple[float, float]]] = {n: [] for n in NODES}
@@ -189,8 +194,9 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + 60.0
         while not all(f"subscribed to {t} " in graph.log("recorder") for t in TOPICS):
             if time.monotonic() > end or not all(graph.alive().values()):
-                raise RuntimeError("recorder not subscribed to every topic:\n"
-                                   + graph.log("recorder")[-2000:])
+                raise RuntimeError(
+                    "recorder not subscribed to every topic:\n" + graph.log("recorder")[-2000:]
+                )
             witness.spin(0.2)
         witness.start_plant()
         t_start = time.monotonic()
@@ -223,9 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     period_ms = np.diff(js) / 1e6
     cmd_period_ms = np.diff(np.array(data["cmd_log"], dtype=np.int64)) / 1e6
     latency_ms = (np.array(data["cmd_log"]) - np.array(data["cmd_stamp"])) / 1e6
-    growth = {
-        n: (s[-1][1] - s[0][1]) if len(s) >= 2 else float("nan") for n, s in rss.items()
-    }
+    growth = {n: (s[-1][1] - s[0][1]) if len(s) >= 2 else float("nan") for n, s in rss.items()}
     result = {
         "minutes": args.minutes,
         "wall_s": wall,
@@ -254,19 +258,27 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result, indent=2))
     else:
         print(f"exit codes: {codes}")
-        print(f"plant steps {plant_steps}; witness saw {seen.size} /joint_states; bag holds "
-              f"{js.size} (lost vs witness: {lost_vs_witness}); grid samples skipped by the "
-              f"plant: {skipped} of {grid}")
+        print(
+            f"plant steps {plant_steps}; witness saw {seen.size} /joint_states; bag holds "
+            f"{js.size} (lost vs witness: {lost_vs_witness}); grid samples skipped by the "
+            f"plant: {skipped} of {grid}"
+        )
         print(f"bag counts: {data['counts']}")
-        for name, key in (("state stamp period", "state_period_ms"),
-                          ("command receive period", "command_receive_period_ms"),
-                          ("command latency", "command_latency_ms")):
+        for name, key in (
+            ("state stamp period", "state_period_ms"),
+            ("command receive period", "command_receive_period_ms"),
+            ("command latency", "command_latency_ms"),
+        ):
             r = result[key]
-            print(f"{name:24s} p50 {r['p50']:.3f} ms  p99 {r['p99']:.3f} ms  max {r['max']:.3f} "
-                  f"ms  (n={r['n']})")
+            print(
+                f"{name:24s} p50 {r['p50']:.3f} ms  p99 {r['p99']:.3f} ms  max {r['max']:.3f} "
+                f"ms  (n={r['n']})"
+            )
         for n in NODES:
-            print(f"RSS {n:10s} {result['rss_mb'][n]} MB, growth {growth[n]:+.1f} MB "
-                  f"(bound {args.rss_growth_mb:g})")
+            print(
+                f"RSS {n:10s} {result['rss_mb'][n]} MB, growth {growth[n]:+.1f} MB "
+                f"(bound {args.rss_growth_mb:g})"
+            )
         print("soak: OK" if ok else "soak: FAILED")
     return 0 if ok else 1
 

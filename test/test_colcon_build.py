@@ -36,7 +36,8 @@ class Install:
 
 def _require_colcon() -> None:
     missing = [
-        m for m in ("colcon_core", "colcon_ros", "colcon_python_setup_py")
+        m
+        for m in ("colcon_core", "colcon_ros", "colcon_python_setup_py")
         if importlib.util.find_spec(m) is None
     ]
     if missing:
@@ -51,11 +52,21 @@ def _colcon_build(work: Path, *options: str) -> Path:
     """Build the repo with colcon into ``work``; returns the install base."""
     _require_colcon()
     cmd = [
-        sys.executable, "-c", "import sys; from colcon_core.command import main; sys.exit(main())",
-        "--log-base", str(work / "log"),
-        "build", "--base-paths", str(REPO),
-        "--build-base", str(work / "build"), "--install-base", str(work / "install"),
-        "--event-handlers", "console_direct-", *options,
+        sys.executable,
+        "-c",
+        "import sys; from colcon_core.command import main; sys.exit(main())",
+        "--log-base",
+        str(work / "log"),
+        "build",
+        "--base-paths",
+        str(REPO),
+        "--build-base",
+        str(work / "build"),
+        "--install-base",
+        str(work / "install"),
+        "--event-handlers",
+        "console_direct-",
+        *options,
     ]
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
@@ -111,22 +122,33 @@ def test_config_and_launch_files_installed(install: Install, folder: str, patter
         assert dst.read_bytes() == src.read_bytes()
 
 
-def test_installed_package_comes_from_the_install(install: Install, ros_env: dict[str, str],
-                                                  tmp_path: Path) -> None:
+def test_installed_package_comes_from_the_install(
+    install: Install, ros_env: dict[str, str], tmp_path: Path
+) -> None:
     env = _installed_env(install, ros_env)
     out = subprocess.run(
         [sys.executable, "-c", "import tvsmc_ros; print(tvsmc_ros.__file__)"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60, check=True,
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
     ).stdout.strip()
     assert Path(out).is_relative_to(install.site_packages), out
 
 
-def test_installed_tvsmc_prints_usage(install: Install, ros_env: dict[str, str],
-                                      tmp_path: Path) -> None:
+def test_installed_tvsmc_prints_usage(
+    install: Install, ros_env: dict[str, str], tmp_path: Path
+) -> None:
     result = subprocess.run(
         [str(install.prefix / "lib" / PACKAGE / "tvsmc"), "--help"],
-        cwd=tmp_path, env=_installed_env(install, ros_env),
-        capture_output=True, text=True, timeout=60, check=False,
+        cwd=tmp_path,
+        env=_installed_env(install, ros_env),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("usage: tvsmc"), result.stdout
@@ -172,11 +194,15 @@ def _wait_alive(proc: subprocess.Popen[str], out: _Output) -> str:
 def test_installed_node_starts_and_stops_cleanly_on_sigint(
     install: Install, ros_env: dict[str, str], tmp_path: Path, node: str
 ) -> None:
-    cmd = [str(install.prefix / "lib" / PACKAGE / node), "--ros-args",
-           "-p", "use_sim_time:=false"]
+    cmd = [str(install.prefix / "lib" / PACKAGE / node), "--ros-args", "-p", "use_sim_time:=false"]
     proc = subprocess.Popen(
-        cmd, cwd=tmp_path, env=_installed_env(install, ros_env), text=True,
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+        cmd,
+        cwd=tmp_path,
+        env=_installed_env(install, ros_env),
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
     )
     out = _Output(proc)
     try:
@@ -201,7 +227,14 @@ def test_symlink_install_builds_and_runs(tmp_path: Path, ros_env: dict[str, str]
     # What a user does: source the workspace, then run the executable (as `ros2 run` would).
     script = f'. "{built.root}/local_setup.sh" && exec "$1" --help'
     exe = str(built.prefix / "lib" / PACKAGE / "tvsmc")
-    result = subprocess.run(["sh", "-c", script, "sh", exe], cwd=tmp_path, env=env,
-                            capture_output=True, text=True, timeout=60, check=False)
+    result = subprocess.run(
+        ["sh", "-c", script, "sh", exe],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.startswith("usage: tvsmc"), result.stdout

@@ -18,7 +18,12 @@ def _ruff(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[s
         pytest.fail("ruff is not installed in this Python: pip install -e '.[test]'")
     return subprocess.run(
         [sys.executable, "-m", "ruff", *args],
-        cwd=REPO, input=stdin, capture_output=True, text=True, timeout=120, check=False,
+        cwd=REPO,
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
 
 
@@ -35,9 +40,40 @@ def test_ruff_uses_the_repo_config() -> None:
     source = "import os\n\n\ndef f(x):\n    return x\n\n\n" + "y = 1  # " + "x" * 92 + "\n"
     assert len(source.splitlines()[-1]) == 101
     result = _ruff(
-        "check", "--no-cache", "--output-format", "concise",
-        "--stdin-filename", "tvsmc_ros/lint_probe.py", "-", stdin=source,
+        "check",
+        "--no-cache",
+        "--output-format",
+        "concise",
+        "--stdin-filename",
+        "tvsmc_ros/lint_probe.py",
+        "-",
+        stdin=source,
     )
     assert result.returncode == 1, result.stdout + result.stderr
     for code in ("F401", "E501", "ANN001", "ANN201"):
         assert code in result.stdout, f"{code} not reported:\n{result.stdout}"
+
+
+def test_ruff_format_is_clean() -> None:
+    """The code is as ``ruff format`` writes it (ruff's minor version is pinned in setup.py:
+    the formatter's style may change between minor releases)."""
+    paths = [p for p in LINTED if (REPO / p).is_dir()]
+    result = _ruff("format", "--check", "--no-cache", *paths)
+    assert result.returncode == 0, (
+        f"ruff format would change these files (run `ruff format {' '.join(paths)}`):\n"
+        f"{result.stdout}{result.stderr}"
+    )
+
+
+def test_ruff_format_uses_the_repo_config() -> None:
+    """A 98-character call stays on one line (line-length 100 from ruff.toml; ruff's default
+    of 88 would wrap it) and a misformatted expression is reported."""
+
+    def check(source: str) -> int:
+        args = ("format", "--check", "--no-cache", "--stdin-filename", "tvsmc_ros/probe.py", "-")
+        return _ruff(*args, stdin=source).returncode
+
+    long_call = "value = compute(" + ", ".join(f"argument_{i}" for i in range(6)) + ", extra_one)\n"
+    assert len(long_call.rstrip("\n")) == 98
+    assert check(long_call) == 0
+    assert check("value = ( 1 )\n") == 1

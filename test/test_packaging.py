@@ -18,9 +18,20 @@ REPO = Path(__file__).resolve().parents[1]
 CORE = REPO / "tvsmc_ros" / "core"
 
 EXEC_DEPENDS = {
-    "rclpy", "sensor_msgs", "std_msgs", "trajectory_msgs", "rosgraph_msgs", "std_srvs",
-    "diagnostic_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python",
-    "python3-numpy", "python3-yaml", "python3-matplotlib", "python3-zstandard",
+    "rclpy",
+    "sensor_msgs",
+    "std_msgs",
+    "trajectory_msgs",
+    "rosgraph_msgs",
+    "std_srvs",
+    "diagnostic_msgs",
+    "builtin_interfaces",
+    "rcl_interfaces",
+    "ament_index_python",
+    "python3-numpy",
+    "python3-yaml",
+    "python3-matplotlib",
+    "python3-zstandard",
 }
 CONSOLE_SCRIPTS = {
     "tvsmc": "tvsmc_ros.tools.cli:main",
@@ -31,25 +42,56 @@ CONSOLE_SCRIPTS = {
 }
 EXTRAS = {
     "pypi": {
-        "ros-jazzy-rclpy", "ros-jazzy-sensor-msgs", "ros-jazzy-std-msgs",
-        "ros-jazzy-trajectory-msgs", "ros-jazzy-rosgraph-msgs", "ros-jazzy-std-srvs",
+        "ros-jazzy-rclpy",
+        "ros-jazzy-sensor-msgs",
+        "ros-jazzy-std-msgs",
+        "ros-jazzy-trajectory-msgs",
+        "ros-jazzy-rosgraph-msgs",
+        "ros-jazzy-std-srvs",
         "ros-jazzy-diagnostic-msgs",
-        "ros-jazzy-builtin-interfaces", "ros-jazzy-rcl-interfaces", "ros-jazzy-ament-index-python",
-        "numpy", "mcap", "zstandard", "pyyaml", "matplotlib", "rich",
+        "ros-jazzy-builtin-interfaces",
+        "ros-jazzy-rcl-interfaces",
+        "ros-jazzy-ament-index-python",
+        "numpy",
+        "mcap",
+        "zstandard",
+        "pyyaml",
+        "matplotlib",
+        "rich",
     },
     "fast": {"numba"},
     "sweep": {"dask"},
     "test": {
-        "pytest", "scipy", "rosbags", "mcap-ros2-support", "hypothesis", "py-spy", "ruff",
+        "pytest",
+        "scipy",
+        "rosbags",
+        "mcap-ros2-support",
+        "hypothesis",
+        "py-spy",
+        "ruff",
         "colcon-core",
-        "colcon-ros", "colcon-python-setup-py",
+        "colcon-ros",
+        "colcon-python-setup-py",
     },
 }
 # Top-level modules that mean "this file needs a ROS install": rclpy and the ROS interfaces.
 ROS_MODULES = {
-    "rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs",
-    "trajectory_msgs", "rosgraph_msgs", "std_srvs", "diagnostic_msgs", "ament_index_python",
-    "rosidl_runtime_py", "rosidl_parser", "rosbag2_py", "launch", "launch_ros", "message_filters",
+    "rclpy",
+    "rcl_interfaces",
+    "builtin_interfaces",
+    "sensor_msgs",
+    "std_msgs",
+    "trajectory_msgs",
+    "rosgraph_msgs",
+    "std_srvs",
+    "diagnostic_msgs",
+    "ament_index_python",
+    "rosidl_runtime_py",
+    "rosidl_parser",
+    "rosbag2_py",
+    "launch",
+    "launch_ros",
+    "message_filters",
 }
 
 
@@ -184,8 +226,8 @@ def ros_imports(source: str, filename: str = "<string>") -> list[str]:
         elif (
             isinstance(node, ast.Call)
             and isinstance(node.func, ast.Attribute | ast.Name)
-            and getattr(node.func, "attr", getattr(node.func, "id", "")) in
-            {"import_module", "__import__"}
+            and getattr(node.func, "attr", getattr(node.func, "id", ""))
+            in {"import_module", "__import__"}
             and node.args
             and isinstance(node.args[0], ast.Constant)
             and isinstance(node.args[0].value, str)

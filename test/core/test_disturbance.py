@@ -15,8 +15,9 @@ def test_eq77(t: float) -> None:
     hf = 0.5 * math.sin(200 * math.pi * t)
     expect = [2 * math.sin(t) + hf, math.cos(2 * t) + hf]
     np.testing.assert_allclose(Disturbance()(t), expect, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(Disturbance(scale=2.5)(t), 2.5 * np.array(expect), rtol=1e-14,
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        Disturbance(scale=2.5)(t), 2.5 * np.array(expect), rtol=1e-14, atol=1e-15
+    )
     assert eq77(t, 1.0) == tuple(Disturbance()(t))
 
 

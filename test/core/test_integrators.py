@@ -12,11 +12,13 @@ from tvsmc_ros.core.models import TwoLinkArm
 X0 = np.array([1.0, 1.5, 0.0, -2.0])
 
 
-def _generic(arm: TwoLinkArm, scale: float, x0: np.ndarray, t_ns: int, dt_ns: int, n: int,
-             tau: np.ndarray) -> np.ndarray:
+def _generic(
+    arm: TwoLinkArm, scale: float, x0: np.ndarray, t_ns: int, dt_ns: int, n: int, tau: np.ndarray
+) -> np.ndarray:
     dist = Disturbance(enabled=True, scale=scale)
-    q, dq = rk4_generic(arm.forward_dynamics, dist, x0[:2].copy(), x0[2:].copy(), t_ns, dt_ns,
-                        n, tau)
+    q, dq = rk4_generic(
+        arm.forward_dynamics, dist, x0[:2].copy(), x0[2:].copy(), t_ns, dt_ns, n, tau
+    )
     return np.concatenate([q, dq])
 
 
@@ -50,8 +52,9 @@ def test_rk4_is_fourth_order() -> None:
     arm = TwoLinkArm.true_plant()
     horizon = 400_000_000  # 0.4 s
     exact = _solve(arm, 250_000, horizon)  # 0.25 ms reference, error ~1e-13
-    errs = [np.abs(_solve(arm, dt, horizon) - exact).max() for dt in (8_000_000, 4_000_000,
-                                                                        2_000_000)]
+    errs = [
+        np.abs(_solve(arm, dt, horizon) - exact).max() for dt in (8_000_000, 4_000_000, 2_000_000)
+    ]
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
     for r in ratios:
         assert 15.0 < r < 17.0, (errs, ratios)  # measured 16.05, 16.03
@@ -66,7 +69,6 @@ def test_disturbance_enters_at_the_stage_times() -> None:
         seen.append(t)
         return Disturbance(scale=1.0)(t)
 
-    rk4_generic(arm.forward_dynamics, dist, X0[:2], X0[2:], 1_000_000, 100_000, 2,
-                np.zeros(2))
+    rk4_generic(arm.forward_dynamics, dist, X0[:2], X0[2:], 1_000_000, 100_000, 2, np.zeros(2))
     expect = [1e-3, 1.05e-3, 1.1e-3, 1.1e-3, 1.15e-3, 1.2e-3]
     assert sorted(seen) == pytest.approx(expect, abs=1e-15)

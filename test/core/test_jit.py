@@ -44,8 +44,15 @@ def _child(env_jit: str | None) -> dict:
     env.pop("TVSMC_JIT", None)
     if env_jit is not None:
         env["TVSMC_JIT"] = env_jit
-    res = subprocess.run([sys.executable, "-c", _CHILD], cwd=REPO, env=env,
-                         capture_output=True, text=True, timeout=300, check=False)
+    res = subprocess.run(
+        [sys.executable, "-c", _CHILD],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout)
 

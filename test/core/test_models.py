@@ -32,8 +32,12 @@ def _printed_terms(p: TwoLinkParams, q: np.ndarray, dq: np.ndarray) -> tuple:
     h = m2 * L1 * L2 * math.sin(q[1])
     cq = np.array([-h * (2 * dq[0] * dq[1] + dq[1] ** 2), h * dq[0] ** 2])
     qx = q[0] if p.gravity_form == "physical" else q[1]
-    G = g * np.array([(m1 + m2) * L1 * math.cos(qx) + m2 * L2 * math.cos(q[0] + q[1]),
-                      m2 * L2 * math.cos(q[0] + q[1])])
+    G = g * np.array(
+        [
+            (m1 + m2) * L1 * math.cos(qx) + m2 * L2 * math.cos(q[0] + q[1]),
+            m2 * L2 * math.cos(q[0] + q[1]),
+        ]
+    )
     return np.array([[m11, m12], [m12, m22]]), cq, G
 
 
@@ -50,9 +54,7 @@ def _christoffel_C(model: TwoLinkArm, q: np.ndarray, dq: np.ndarray) -> np.ndarr
     C = np.zeros((2, 2))
     for k in range(2):
         for j in range(2):
-            C[k, j] = sum(
-                0.5 * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * dq[i] for i in range(2)
-            )
+            C[k, j] = sum(0.5 * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * dq[i] for i in range(2))
     return C
 
 
@@ -64,7 +66,14 @@ def test_two_link_arm_is_a_robot_model() -> None:
 def test_nominal_and_true_plant_parameters() -> None:
     nom = TwoLinkArm.nominal().params
     assert (nom.m1, nom.m2, nom.L1, nom.L2, nom.J1, nom.J2, nom.g) == (
-        4.0, 2.0, 1.0, 0.5, 0.2, 0.2, 9.81)
+        4.0,
+        2.0,
+        1.0,
+        0.5,
+        0.2,
+        0.2,
+        9.81,
+    )
     true = TwoLinkArm.true_plant().params
     assert (true.m1, true.m2, true.J1, true.J2) == pytest.approx((4.8, 2.4, 0.24, 0.24))
     assert (true.L1, true.L2) == (1.0, 0.5)  # lengths unchanged (eq 76)
@@ -74,8 +83,9 @@ def test_nominal_and_true_plant_parameters() -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(angles, angles, rates, rates, st.sampled_from(["printed", "physical"]))
-def test_terms_match_eq74_written_out(q1: float, q2: float, w1: float, w2: float,
-                                      form: str) -> None:
+def test_terms_match_eq74_written_out(
+    q1: float, q2: float, w1: float, w2: float, form: str
+) -> None:
     params = TwoLinkParams(gravity_form=form).perturbed(1.2)
     arm = TwoLinkArm(params)
     q, dq = np.array([q1, q2]), np.array([w1, w2])
@@ -103,8 +113,7 @@ def test_gravity_forms_differ_only_in_g1() -> None:
 @settings(max_examples=40, deadline=None)
 @given(angles, angles, rates, rates)
 @example(0.0, 1.5, 5.0, 4.0)  # once failed an absolute 1e-7 tolerance (FD error 1e-7 at 430)
-def test_coriolis_is_the_christoffel_term_of_M(q1: float, q2: float, w1: float,
-                                               w2: float) -> None:
+def test_coriolis_is_the_christoffel_term_of_M(q1: float, q2: float, w1: float, w2: float) -> None:
     arm = TwoLinkArm.true_plant()
     q, dq = np.array([q1, q2]), np.array([w1, w2])
     C = _christoffel_C(arm, q, dq)
@@ -180,9 +189,9 @@ def test_printed_gravity_is_not_a_gradient_field() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(angles, angles, rates, rates, st.floats(-100, 100), st.floats(-100, 100))
-def test_forward_dynamics_inverts_the_equation_of_motion(q1: float, q2: float, w1: float,
-                                                        w2: float, t1: float,
-                                                        t2: float) -> None:
+def test_forward_dynamics_inverts_the_equation_of_motion(
+    q1: float, q2: float, w1: float, w2: float, t1: float, t2: float
+) -> None:
     arm = TwoLinkArm.true_plant()
     q, dq, tau = np.array([q1, q2]), np.array([w1, w2]), np.array([t1, t2])
     ddq = arm.forward_dynamics(q, dq, tau)

@@ -18,16 +18,31 @@ from tvsmc_ros.core.plant import Plant, check_state
 
 
 def _paper_plant(model: TwoLinkArm | None = None, **kw: object) -> Plant:
-    return Plant(model or TwoLinkArm.true_plant(), Disturbance(), step_ns=100_000,
-                 effort_limit=50.0, q0=(1.0, 1.5), dq0=(0.0, -2.0), **kw)  # type: ignore[arg-type]
+    return Plant(
+        model or TwoLinkArm.true_plant(),
+        Disturbance(),
+        step_ns=100_000,
+        effort_limit=50.0,
+        q0=(1.0, 1.5),
+        dq0=(0.0, -2.0),
+        **kw,
+    )  # type: ignore[arg-type]
 
 
 def test_advance_is_rk4_of_the_clipped_command() -> None:
     plant = _paper_plant()
     applied = plant.advance(5_000_000, 1_000_000, np.array([80.0, -10.0]))
     assert list(applied) == [50.0, -10.0]
-    x = rk4_two_link(TwoLinkArm.true_plant().packed, 1.0, np.array([1.0, 1.5, 0.0, -2.0]),
-                     5_000_000, 100_000, 10, 50.0, -10.0)
+    x = rk4_two_link(
+        TwoLinkArm.true_plant().packed,
+        1.0,
+        np.array([1.0, 1.5, 0.0, -2.0]),
+        5_000_000,
+        100_000,
+        10,
+        50.0,
+        -10.0,
+    )
     q, dq = plant.state()
     assert np.array_equal(np.concatenate([q, dq]), x)
 
@@ -114,8 +129,7 @@ def test_check_state() -> None:
 
 @settings(max_examples=100, deadline=None)
 @given(st.floats(-1.7e308, 1.7e308), st.floats(-1.7e308, 1.7e308), st.floats(1e-3, 1e4))
-def test_applied_torque_never_exceeds_the_effort_limit(t1: float, t2: float,
-                                                       limit: float) -> None:
+def test_applied_torque_never_exceeds_the_effort_limit(t1: float, t2: float, limit: float) -> None:
     plant = Plant(TwoLinkArm.true_plant(), step_ns=1_000_000, effort_limit=limit)
     applied = plant.advance(0, 1_000_000, np.array([t1, t2]))
     assert np.all(np.abs(applied) <= limit)

@@ -24,8 +24,24 @@ from tvsmc_ros.core.simulation import (
 from tvsmc_ros.core.trajectories import PaperReference
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "sim_reference.json").read_text())
-FIELDS = ("q", "dq", "qd", "dqd", "ddqd", "e1", "e2", "s", "z", "tau_unsat", "tau_cmd",
-          "tau_applied", "saturated", "t", "q_final", "dq_final")
+FIELDS = (
+    "q",
+    "dq",
+    "qd",
+    "dqd",
+    "ddqd",
+    "e1",
+    "e2",
+    "s",
+    "z",
+    "tau_unsat",
+    "tau_cmd",
+    "tau_applied",
+    "saturated",
+    "t",
+    "q_final",
+    "dq_final",
+)
 
 
 def _same(a: SimResult, b: SimResult) -> None:
@@ -40,8 +56,7 @@ def _same(a: SimResult, b: SimResult) -> None:
 # ----------------------------------------------------------------- stored reference, paths
 @pytest.mark.parametrize("name", sorted(CASES))
 @pytest.mark.parametrize("fast", [False, True])
-def test_bit_identical_to_the_stored_reference_of_the_original_core(name: str,
-                                                                    fast: bool) -> None:
+def test_bit_identical_to_the_stored_reference_of_the_original_core(name: str, fast: bool) -> None:
     # sim_reference.json was computed by the lead's core before the performance work
     got = digest(run_case(name, fast=fast))
     assert got == REFERENCE[name]
@@ -118,8 +133,9 @@ def test_result_layout() -> None:
 
 
 # -------------------------------------------------------------------- Theorem 1 (ideal case)
-def _analytic_e1(t: np.ndarray, e10: float, e20: float, n: float, p: float,
-                 tf: float) -> np.ndarray:
+def _analytic_e1(
+    t: np.ndarray, e10: float, e20: float, n: float, p: float, tf: float
+) -> np.ndarray:
     """Eqs 11-12 with A from eq 14 (general form, A = e2(0) + n e1(0)/tf)."""
     A = e20 + n * e10 / tf
     C = e10 / tf**n + A * tf ** (1 - n) / (p - n + 1)
@@ -127,15 +143,22 @@ def _analytic_e1(t: np.ndarray, e10: float, e20: float, n: float, p: float,
     return C * T**n - A * T ** (p + 1) / (tf**p * (p - n + 1))
 
 
-def _ideal_error(h: float, tf: float, q0: tuple[float, float], dq0: tuple[float, float],
-                 n: float = 5.0, p: float = 5.0) -> float:
+def _ideal_error(
+    h: float,
+    tf: float,
+    q0: tuple[float, float],
+    dq0: tuple[float, float],
+    n: float = 5.0,
+    p: float = 5.0,
+) -> float:
     sc = ideal_scenario(duration=tf, control_period=h, plant_step=h / 2, q0=q0, dq0=dq0)
     cfg = {"saturation": "none", "d_bounds": [0.0, 0.0, 0.0], "tf": tf, "n": n, "p": p}
     res = run("rtvsmc", sc, cfg)
     delta = 0.01
     m = res.t <= tf - delta + 1e-12
-    ana = np.stack([_analytic_e1(res.t[m], res.e1[0, i], res.e2[0, i], n, p, tf)
-                    for i in range(2)], axis=1)
+    ana = np.stack(
+        [_analytic_e1(res.t[m], res.e1[0, i], res.e2[0, i], n, p, tf) for i in range(2)], axis=1
+    )
     return float(np.abs(res.e1[m] - ana).max())
 
 
@@ -146,12 +169,14 @@ ZOH_BOUND = 0.1
 
 @pytest.mark.parametrize(
     ("tf", "q0", "dq0", "n", "p"),
-    [(1.0, (1.0, 1.5), (0.0, -2.0), 5.0, 5.0),  # the paper's initial state: e2(0) = 0
-     (0.8, (0.7, 1.9), (0.5, -1.0), 3.0, 4.0)],  # e2(0) != 0: A in its general form
+    [
+        (1.0, (1.0, 1.5), (0.0, -2.0), 5.0, 5.0),  # the paper's initial state: e2(0) = 0
+        (0.8, (0.7, 1.9), (0.5, -1.0), 3.0, 4.0),
+    ],  # e2(0) != 0: A in its general form
 )
 def test_ideal_case_matches_the_analytic_solution_to_first_order_in_h(
-        tf: float, q0: tuple[float, float], dq0: tuple[float, float], n: float,
-        p: float) -> None:
+    tf: float, q0: tuple[float, float], dq0: tuple[float, float], n: float, p: float
+) -> None:
     errs = [_ideal_error(h, tf, q0, dq0, n, p) for h in (2e-3, 1e-3)]
     for h, err in zip((2e-3, 1e-3), errs, strict=True):
         assert err < ZOH_BOUND * h, (h, err)
@@ -165,8 +190,9 @@ def test_analytic_solution_satisfies_the_surface_equation() -> None:
     A = e20 + n * e10 / tf
     t = np.linspace(0.0, 0.7, 8)
     h = 1e-6
-    de1 = (_analytic_e1(t + h, e10, e20, n, p, tf) - _analytic_e1(t - h, e10, e20, n, p,
-                                                                     tf)) / (2 * h)
+    de1 = (_analytic_e1(t + h, e10, e20, n, p, tf) - _analytic_e1(t - h, e10, e20, n, p, tf)) / (
+        2 * h
+    )
     lhs = de1 + n * _analytic_e1(t, e10, e20, n, p, tf) / (tf - t)
     np.testing.assert_allclose(lhs, A * ((tf - t) / tf) ** p, atol=1e-7)
     assert _analytic_e1(np.array([0.0]), e10, e20, n, p, tf)[0] == pytest.approx(e10)

@@ -77,10 +77,16 @@ def test_forcing_term_is_continuous_at_tf_for_p_at_least_one() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.floats(-10, 10), st.floats(-10, 10), st.floats(1.01, 10), st.floats(0.01, 10),
-       st.floats(1e-4, 1.0))
-def test_coefficient_gives_s_zero_at_t0_exactly(e1: float, e2: float, n: float, tf: float,
-                                                delta: float) -> None:
+@given(
+    st.floats(-10, 10),
+    st.floats(-10, 10),
+    st.floats(1.01, 10),
+    st.floats(0.01, 10),
+    st.floats(1e-4, 1.0),
+)
+def test_coefficient_gives_s_zero_at_t0_exactly(
+    e1: float, e2: float, n: float, tf: float, delta: float
+) -> None:
     # eq 14 in its general form, A = e2(t0) + n e1(t0)/T(t0): s(t0) == 0.0 bit for bit
     A = forcing_coefficient(e1, e2, n, tf, delta)
     T, _ = regularised_horizon(0.0, tf, delta)

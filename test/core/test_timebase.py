@@ -48,8 +48,9 @@ def test_split_join_and_labels_round_trip(t_ns: int) -> None:
     assert parse_stamp_label(label) == t_ns
 
 
-@pytest.mark.parametrize("label", ["stamp=1.5", "stamp=1.0000000001", "joint", "stamp=a.000000001",
-                                   " stamp=1.000000000"])
+@pytest.mark.parametrize(
+    "label", ["stamp=1.5", "stamp=1.0000000001", "joint", "stamp=a.000000001", " stamp=1.000000000"]
+)
 def test_parse_refuses_other_labels(label: str) -> None:
     assert parse_stamp_label(label) is None
 
@@ -66,8 +67,15 @@ def test_clock_step_is_zero_while_both_clocks_run_together() -> None:
 
 @pytest.mark.parametrize(
     ("step", "shift"),
-    [(0, 0), (499_999, 0), (-499_999, 0), (500_000, 1_000_000), (-500_001, -1_000_000),
-     (290_400_000, 290_000_000), (-40_600_000, -41_000_000)],
+    [
+        (0, 0),
+        (499_999, 0),
+        (-499_999, 0),
+        (500_000, 1_000_000),
+        (-500_001, -1_000_000),
+        (290_400_000, 290_000_000),
+        (-40_600_000, -41_000_000),
+    ],
 )
 def test_grid_shift_is_the_nearest_whole_number_of_periods(step: int, shift: int) -> None:
     from tvsmc_ros.core.timebase import grid_shift_ns

@@ -47,8 +47,7 @@ PROFILE_CASES: list[Reference] = [
     SinusoidReference(),
     SinusoidReference(offset=(0.1,), amplitude=(2.0,), frequency=(1.3,), phase=(0.4,)),
     PointToPointReference(),
-    PointToPointReference(start=(0.0, 0.0, 1.0), goal=(1.0, -1.0, 0.0), t_start=0.5,
-                          duration=1.5),
+    PointToPointReference(start=(0.0, 0.0, 1.0), goal=(1.0, -1.0, 0.0), t_start=0.5, duration=1.5),
 ]
 
 

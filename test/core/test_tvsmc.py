@@ -38,8 +38,9 @@ def _vec(*x: float) -> np.ndarray:
 # ------------------------------------------------------------------------- arming, s(t0) = 0
 @settings(max_examples=80, deadline=None)
 @given(vals, vals, vals, vals, vals, vals, st.sampled_from(MODES), st.floats(0.05, 4.0))
-def test_s_is_exactly_zero_at_t0(q1: float, q2: float, w1: float, w2: float, r1: float,
-                                 r2: float, mode: str, tf: float) -> None:
+def test_s_is_exactly_zero_at_t0(
+    q1: float, q2: float, w1: float, w2: float, r1: float, r2: float, mode: str, tf: float
+) -> None:
     c = _ctrl(mode, tf=tf)
     qd, dqd = _vec(r1, r2), _vec(-0.5, 0.7)
     out = c.step(0.0, _vec(q1, q2), _vec(w1, w2), qd, dqd, Z2)
@@ -52,8 +53,9 @@ def test_s_is_exactly_zero_at_t0(q1: float, q2: float, w1: float, w2: float, r1:
 
 @settings(max_examples=40, deadline=None)
 @given(vals, vals, vals, vals, st.sampled_from(MODES), st.floats(0.001, 50.0))
-def test_s_is_exactly_zero_after_a_rearm(q1: float, q2: float, w1: float, w2: float, mode: str,
-                                         t0: float) -> None:
+def test_s_is_exactly_zero_after_a_rearm(
+    q1: float, q2: float, w1: float, w2: float, mode: str, t0: float
+) -> None:
     c = _ctrl(mode)
     ref = PaperReference()
     c.step(0.0, _vec(1.0, 1.5), _vec(0.0, -2.0), *ref.sample(0.0))
@@ -83,10 +85,18 @@ def test_first_step_arms_and_paper_coefficients() -> None:
 
 # ------------------------------------------------------------------------ the law itself
 @settings(max_examples=60, deadline=None)
-@given(vals, vals, vals, vals, st.floats(0.0, 3.0), st.sampled_from(MODES),
-       st.sampled_from(["sign", "fsat"]))
-def test_ideal_closed_loop_sliding_dynamics(q1: float, q2: float, w1: float, w2: float,
-                                            t: float, mode: str, sw: str) -> None:
+@given(
+    vals,
+    vals,
+    vals,
+    vals,
+    st.floats(0.0, 3.0),
+    st.sampled_from(MODES),
+    st.sampled_from(["sign", "fsat"]),
+)
+def test_ideal_closed_loop_sliding_dynamics(
+    q1: float, q2: float, w1: float, w2: float, t: float, mode: str, sw: str
+) -> None:
     # with plant = model and no saturation, q̈ = v and ṡ = -K s - (Δ + η) sw(s) exactly
     model = TwoLinkArm.nominal()
     c = _ctrl(mode, saturation="none", switching=sw)
@@ -104,11 +114,13 @@ def test_ideal_closed_loop_sliding_dynamics(q1: float, q2: float, w1: float, w2:
     gain = out.scalars["delta"]
     sw_code = SWITCHING_CODES[sw]
     expected = -cfg.K[0] * out.s - (gain + cfg.eta) * np.array(
-        [switch(s, sw_code, cfg.epsilon, cfg.rho) for s in out.s])
+        [switch(s, sw_code, cfg.epsilon, cfg.rho) for s in out.s]
+    )
     scale = 1.0 + np.abs(out.tau_cmd).max()
     np.testing.assert_allclose(sdot, expected, atol=1e-10 * scale)
-    np.testing.assert_allclose(out.s, e2 + cfg.n * e1 / T - c.A * forcing_profile(
-        t, cfg.tf, cfg.p)[0], atol=1e-12)
+    np.testing.assert_allclose(
+        out.s, e2 + cfg.n * e1 / T - c.A * forcing_profile(t, cfg.tf, cfg.p)[0], atol=1e-12
+    )
 
 
 def test_rtvsmc_switching_gain_is_eq55() -> None:
@@ -149,18 +161,25 @@ def test_finite_at_around_and_far_after_tf(mode: str, t0: float) -> None:
         for arr in (out.tau_cmd, out.tau_unsat, out.s, out.z):
             assert np.all(np.isfinite(arr)), (t, out)
         # after tf - δ the surface is the linear s = e2 + (n/δ) e1 and z = 0
-        np.testing.assert_allclose(out.s, out.e2 + c.config.n * out.e1 / c.config.delta,
-                                   rtol=1e-12)
+        np.testing.assert_allclose(out.s, out.e2 + c.config.n * out.e1 / c.config.delta, rtol=1e-12)
         assert np.all(out.z == 0.0) or t < t0 + tf
 
 
 # -------------------------------------------------------------------- saturation of the law
 @settings(max_examples=150, deadline=None)
-@given(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-1e4, 1e4), st.floats(-1e4, 1e4),
-       st.floats(1.0, 1e8), st.floats(0.0, 10.0), st.sampled_from(["smooth", "tanh", "clip"]),
-       st.sampled_from(MODES))
-def test_command_never_exceeds_tau_max(q1: float, q2: float, w1: float, w2: float, K: float,
-                                       t: float, sat: str, mode: str) -> None:
+@given(
+    st.floats(-1e3, 1e3),
+    st.floats(-1e3, 1e3),
+    st.floats(-1e4, 1e4),
+    st.floats(-1e4, 1e4),
+    st.floats(1.0, 1e8),
+    st.floats(0.0, 10.0),
+    st.sampled_from(["smooth", "tanh", "clip"]),
+    st.sampled_from(MODES),
+)
+def test_command_never_exceeds_tau_max(
+    q1: float, q2: float, w1: float, w2: float, K: float, t: float, sat: str, mode: str
+) -> None:
     c = _ctrl(mode, K=K, saturation=sat, tau_max=50.0)
     c.step(0.0, _vec(0.0, 0.0), Z2, Z2, Z2, Z2)
     out = c.step(t, _vec(q1, q2), _vec(w1, w2), Z2, Z2, Z2)
@@ -214,9 +233,19 @@ def test_rtvsmc_bounds_stay_constant() -> None:
 
 # ------------------------------------------- the compiled step equals the generic step path
 @pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("opts", [{}, {"switching": "sign", "saturation": "clip"},
-                                  {"saturation": "tanh", "inverse_norm": "frobenius",
-                                   "K": (80.0, 150.0), "lambda_gains": (1.0, 0.1, 0.2)}])
+@pytest.mark.parametrize(
+    "opts",
+    [
+        {},
+        {"switching": "sign", "saturation": "clip"},
+        {
+            "saturation": "tanh",
+            "inverse_norm": "frobenius",
+            "K": (80.0, 150.0),
+            "lambda_gains": (1.0, 0.1, 0.2),
+        },
+    ],
+)
 def test_fast_step_is_bit_identical_to_the_generic_path(mode: str, opts: dict) -> None:
     fast = _ctrl(mode, **opts)
     slow = _ctrl(mode, GenericTwoLink(), **opts)
@@ -303,8 +332,12 @@ def test_reconfigure_with_and_without_rearm() -> None:
 @pytest.mark.parametrize("mode", MODES)
 def test_three_joint_toy_model_converges_at_tf(mode: str) -> None:
     model = DecoupledMasses((1.0, 2.0, 3.0), g0=9.81)
-    ref = SinusoidReference(offset=(0.5, -0.2, 0.1), amplitude=(0.3, 0.2, 0.4),
-                            frequency=(0.5, 0.3, 0.2), phase=(0.0, 1.0, 2.0))
+    ref = SinusoidReference(
+        offset=(0.5, -0.2, 0.1),
+        amplitude=(0.3, 0.2, 0.4),
+        frequency=(0.5, 0.3, 0.2),
+        phase=(0.0, 1.0, 2.0),
+    )
     tf, h_ns = 0.6, 1_000_000
     c = _ctrl(mode, model, tf=tf, n=4.0, p=4.0, saturation="none", K=(50.0, 60.0, 70.0))
     plant = Plant(model, step_ns=250_000, q0=[1.0, 0.5, -0.6], dq0=[0.5, -1.0, 0.0])

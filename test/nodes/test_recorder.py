@@ -258,7 +258,10 @@ def test_a_late_recorder_gets_what_the_stream_publishers_sent_before_it_matched(
     n = 999
     pub = subprocess.Popen(
         [sys.executable, "-c", EARLY_PUBLISHER, str(n)],
-        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         assert pub.stdout is not None
@@ -275,6 +278,8 @@ def test_a_late_recorder_gets_what_the_stream_publishers_sent_before_it_matched(
     with Reader(bag) as r:
         (con,) = [c for c in r.connections if c.topic == JS_TOPIC]
         assert con.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
-        stamps = [STORE.deserialize_cdr(raw, con.msgtype).header.stamp.nanosec
-                  for _, _, raw in r.messages(connections=[con])]
+        stamps = [
+            STORE.deserialize_cdr(raw, con.msgtype).header.stamp.nanosec
+            for _, _, raw in r.messages(connections=[con])
+        ]
     assert stamps == [k * 1_000_000 for k in range(n)]

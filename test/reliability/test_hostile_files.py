@@ -59,7 +59,9 @@ def before(bags: dict[str, Path]) -> dict[str, dict[str, bytes]]:
 
 @pytest.fixture(scope="module")
 def results(
-    bags: dict[str, Path], before: dict[str, dict[str, bytes]], ros_env: dict[str, str],
+    bags: dict[str, Path],
+    before: dict[str, dict[str, bytes]],
+    ros_env: dict[str, str],
     tmp_path_factory: pytest.TempPathFactory,
 ) -> Results:
     """Every (tool, input) run once, two at a time (2-core machine), each under a timeout."""

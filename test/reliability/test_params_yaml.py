@@ -32,8 +32,11 @@ NODE_CASES = [
     ("recorder", "recorder:\n  ros__parameters:\n    flush_period: often\n", "flush_period"),
     ("recorder", "recorder:\n  ros__parameters:\n    realtime_priority: 100\n", "priority"),
     *[
-        (n, f"{n}:\n  ros__parameters:\n    time_mode: realtime\n    use_sim_time: true\n",
-         "use_sim_time")
+        (
+            n,
+            f"{n}:\n  ros__parameters:\n    time_mode: realtime\n    use_sim_time: true\n",
+            "use_sim_time",
+        )
         for n in ("plant", "controller", "trajectory")
     ],
     ("controller", "controller:\n  ros__parameters:\n    tf: [unclosed\n", "params"),

@@ -19,10 +19,20 @@ from .probes import CLI, REPO, kill_pids, pids_with, wait_for, wait_gone
 
 def _start(out: Path, env: dict[str, str], *, group: bool) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [*CLI, "run", "--duration", "600", "--out", str(out), "--no-plots", "--quiet",
-         # a recorder on sim time never discovers the topics (its timers wait for a /clock
-         # that the lockstep plant only sends after start): see docs/RELIABILITY.md, D7
-         "--set", "recorder.use_sim_time=false"],
+        [
+            *CLI,
+            "run",
+            "--duration",
+            "600",
+            "--out",
+            str(out),
+            "--no-plots",
+            "--quiet",
+            # a recorder on sim time never discovers the topics (its timers wait for a /clock
+            # that the lockstep plant only sends after start): see docs/RELIABILITY.md, D7
+            "--set",
+            "recorder.use_sim_time=false",
+        ],
         env=env,
         cwd=REPO,
         stdout=subprocess.PIPE,
@@ -51,8 +61,11 @@ def _wait_running(out: Path, proc: subprocess.Popen[str]) -> None:
 
 
 def _children(out: Path) -> list[int]:
-    return [p for p in pids_with(str(out)) if "tvsmc_ros.nodes." in Path(f"/proc/{p}/cmdline")
-            .read_bytes().decode(errors="replace")]
+    return [
+        p
+        for p in pids_with(str(out))
+        if "tvsmc_ros.nodes." in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")
+    ]
 
 
 @pytest.mark.parametrize("how", ["sigterm", "group_sigint_twice"])

@@ -136,8 +136,15 @@ def test_play_same_bytes_in_order_with_timing_and_clock(ros_env, tmp_path: Path)
     # a little later, and what a reader gets before that comes late through a repair: --delay
     # (what a user of ros2 bag play does too) lets both sides match before the first sample.
     res = play(
-        ros_env, str(tmp_path / "bag"), "--rate", str(rate), "--clock", "--wait-subscribers", "20",
-        "--delay", "0.5",
+        ros_env,
+        str(tmp_path / "bag"),
+        "--rate",
+        str(rate),
+        "--clock",
+        "--wait-subscribers",
+        "20",
+        "--delay",
+        "0.5",
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1] == f"played {2 * n} messages"

@@ -13,19 +13,35 @@ VERDICTS = {"reproduced", "reproduced in part", "not reproduced", "not run"}
 
 
 @pytest.fixture(scope="module")
-def short_report(tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, str]
-                 ) -> tuple[Path, subprocess.CompletedProcess[str]]:
+def short_report(
+    tmp_path_factory: pytest.TempPathFactory, ros_env: dict[str, str]
+) -> tuple[Path, subprocess.CompletedProcess[str]]:
     out = tmp_path_factory.mktemp("reproduce")
     res = subprocess.run(
-        [sys.executable, "-m", "tvsmc_ros.tools.cli", "reproduce", "--short", "--duration", "2.5",
-         "--out", str(out), "--jobs", "1"],
-        env=ros_env, capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            "tvsmc_ros.tools.cli",
+            "reproduce",
+            "--short",
+            "--duration",
+            "2.5",
+            "--out",
+            str(out),
+            "--jobs",
+            "1",
+        ],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     return out, res
 
 
 def test_every_run_has_a_bag_and_the_report_is_written(
-        short_report: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    short_report: tuple[Path, subprocess.CompletedProcess[str]],
+) -> None:
     out, res = short_report
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     runs = sorted(p.name for p in (out / "runs").iterdir() if p.is_dir())
@@ -39,13 +55,21 @@ def test_every_run_has_a_bag_and_the_report_is_written(
 
 
 def test_every_claim_has_a_verdict_and_numbers(
-        short_report: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    short_report: tuple[Path, subprocess.CompletedProcess[str]],
+) -> None:
     out, res = short_report
     assert res.returncode == 0, res.stderr[-3000:]
     data = json.loads((out / "report.json").read_text())
     keys = {c["key"] for c in data["claims"]}
-    assert {"prescribed_time", "no_reaching_phase", "torque_limit", "smooth_input",
-            "iae_ranking", "isv_ranking", "gravity_form"} <= keys
+    assert {
+        "prescribed_time",
+        "no_reaching_phase",
+        "torque_limit",
+        "smooth_input",
+        "iae_ranking",
+        "isv_ranking",
+        "gravity_form",
+    } <= keys
     for c in data["claims"]:
         assert c["verdict"] in VERDICTS, c
         if c["key"] in ("prescribed_time", "torque_limit", "iae_ranking", "gravity_form"):
@@ -59,14 +83,20 @@ def test_every_claim_has_a_verdict_and_numbers(
 
 def test_refuses_non_empty_output(tmp_path: Path, ros_env: dict[str, str]) -> None:
     (tmp_path / "runs" / "x").mkdir(parents=True)
-    res = subprocess.run([sys.executable, "-m", "tvsmc_ros.tools.cli", "reproduce", "--out",
-                          str(tmp_path)], env=ros_env, capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        [sys.executable, "-m", "tvsmc_ros.tools.cli", "reproduce", "--out", str(tmp_path)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 2
     assert "not empty" in res.stderr
 
 
 def test_a_failed_run_is_retried_and_each_attempt_kept(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The retry loop of _run_all with real child processes standing in for `tvsmc run`: "a"
     fails once then succeeds, "b" always fails; attempts are moved aside, never lost."""
     from types import SimpleNamespace

@@ -24,7 +24,12 @@ REPO = Path(__file__).resolve().parents[2]
 def _tvsmc(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "tvsmc_ros.tools.cli", "sim", *args],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=120, check=False,
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
 
 
@@ -33,9 +38,18 @@ def test_default_table(ros_env: dict[str, str]) -> None:
     assert res.returncode == 0, res.stderr
     out = res.stdout
     assert "RTVSMC on the 'paper' scenario" in out and "gravity printed" in out
-    for label in ("IAE", "ISV", "over [0, 1.499] s", "|e1| < 0.01 rad from",
-                  "|e1| < 0.001 rad from", "max |e1| after tf", "peak |τ_cmd|",
-                  "fraction saturated", "joint 1", "joint 2"):
+    for label in (
+        "IAE",
+        "ISV",
+        "over [0, 1.499] s",
+        "|e1| < 0.01 rad from",
+        "|e1| < 0.001 rad from",
+        "max |e1| after tf",
+        "peak |τ_cmd|",
+        "fraction saturated",
+        "joint 1",
+        "joint 2",
+    ):
         assert label in out, label
     assert res.stderr == ""
 
@@ -44,10 +58,35 @@ def test_json_with_options(ros_env: dict[str, str], tmp_path: Path) -> None:
     path = tmp_path / "run.csv"
     # tf = 1.5 s: with τmax = 50 N m a shorter tf is infeasible for this arm (tf = 0.8 s
     # leaves |e1| ~ 0.1 rad after tf: the torque saturates for most of the manoeuvre)
-    res = _tvsmc(ros_env, "--controller", "atvsmc", "--tf", "1.5", "--K", "100", "110",
-                 "--switching", "sign", "--saturation", "tanh", "--lambda-gains", "0.1", "0.1",
-                 "0.1", "--duration", "2.2", "--window", "0", "2", "--q0", "1.1", "1.4",
-                 "--json", "--csv", str(path))
+    res = _tvsmc(
+        ros_env,
+        "--controller",
+        "atvsmc",
+        "--tf",
+        "1.5",
+        "--K",
+        "100",
+        "110",
+        "--switching",
+        "sign",
+        "--saturation",
+        "tanh",
+        "--lambda-gains",
+        "0.1",
+        "0.1",
+        "0.1",
+        "--duration",
+        "2.2",
+        "--window",
+        "0",
+        "2",
+        "--q0",
+        "1.1",
+        "1.4",
+        "--json",
+        "--csv",
+        str(path),
+    )
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     cfg = doc["controller"]["config"]
@@ -107,8 +146,9 @@ def test_ideal_scenario_defaults_and_overrides(ros_env: dict[str, str]) -> None:
         (["--scenario", "moon"], "argument --scenario: invalid choice: 'moon'"),
     ],
 )
-def test_bad_values_one_line_exit_2(args: list[str], expected: str,
-                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_values_one_line_exit_2(
+    args: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     argv = args if args[0] == "--duration" else [*args, "--duration", "0.05"]
     assert _main(argv) == 2
     err = capsys.readouterr().err
@@ -145,22 +185,76 @@ def test_every_controller_option_is_settable() -> None:
     parser = sim.build_parser()
     dests = {a.dest for a in parser._actions}
     assert set(sim.CONTROLLER_OPTIONS) | set(sim.SCENARIO_OPTIONS) <= dests
-    for flag in ("--controller", "--tf", "--n", "--p", "--delta", "--K", "--eta", "--d-bounds",
-                 "--lambda-gains", "--switching", "--epsilon", "--rho", "--saturation",
-                 "--tau-max", "--gravity-form", "--plant-factor", "--disturbance-scale",
-                 "--duration", "--control-period", "--plant-step", "--q0", "--dq0", "--window",
-                 "--json", "--csv"):
+    for flag in (
+        "--controller",
+        "--tf",
+        "--n",
+        "--p",
+        "--delta",
+        "--K",
+        "--eta",
+        "--d-bounds",
+        "--lambda-gains",
+        "--switching",
+        "--epsilon",
+        "--rho",
+        "--saturation",
+        "--tau-max",
+        "--gravity-form",
+        "--plant-factor",
+        "--disturbance-scale",
+        "--duration",
+        "--control-period",
+        "--plant-step",
+        "--q0",
+        "--dq0",
+        "--window",
+        "--json",
+        "--csv",
+    ):
         assert flag in parser._option_string_actions, flag
 
 
 def test_options_reach_the_scenario_and_controller() -> None:
     args = sim.build_parser().parse_args(
-        ["--scenario", "paper", "--gravity-form", "physical", "--plant-factor", "1.1",
-         "--disturbance-scale", "0.5",
-         "--control-period", "0.002", "--plant-step", "0.0005", "--dq0", "0", "0",
-         "--effort-limit", "80", "--eta", "0.7", "--epsilon", "0.2", "--inverse-norm",
-         "frobenius", "--d-hat-max", "9", "--d-hat-init", "1", "1", "1", "--adapt-dt-max",
-         "0.01", "--n", "3", "--p", "3"])
+        [
+            "--scenario",
+            "paper",
+            "--gravity-form",
+            "physical",
+            "--plant-factor",
+            "1.1",
+            "--disturbance-scale",
+            "0.5",
+            "--control-period",
+            "0.002",
+            "--plant-step",
+            "0.0005",
+            "--dq0",
+            "0",
+            "0",
+            "--effort-limit",
+            "80",
+            "--eta",
+            "0.7",
+            "--epsilon",
+            "0.2",
+            "--inverse-norm",
+            "frobenius",
+            "--d-hat-max",
+            "9",
+            "--d-hat-init",
+            "1",
+            "1",
+            "1",
+            "--adapt-dt-max",
+            "0.01",
+            "--n",
+            "3",
+            "--p",
+            "3",
+        ]
+    )
     args.scenario = args.scenario_flag
     scenario, ctrl = sim.make_run(args)
     assert scenario.gravity_form == "physical" and scenario.plant_factor == 1.1
@@ -168,6 +262,5 @@ def test_options_reach_the_scenario_and_controller() -> None:
     assert scenario.step_ns == 500_000 and scenario.dq0 == (0.0, 0.0)
     assert scenario.effort_limit == 80.0
     cfg = TVSMCConfig.from_mapping(ctrl)
-    assert (cfg.eta, cfg.epsilon, cfg.inverse_norm, cfg.d_hat_max) == (0.7, 0.2, "frobenius",
-                                                                      9.0)
+    assert (cfg.eta, cfg.epsilon, cfg.inverse_norm, cfg.d_hat_max) == (0.7, 0.2, "frobenius", 9.0)
     assert cfg.d_hat_init == (1.0, 1.0, 1.0) and cfg.adapt_dt_max == 0.01 and cfg.n == 3.0

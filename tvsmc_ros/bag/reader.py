@@ -426,9 +426,7 @@ def _typed(buf: NDArray[np.uint8], code: str) -> NDArray:
     return np.ndarray((n,), dtype=dt, buffer=buf, offset=0, strides=(1,))
 
 
-def _header_fields(
-    buf: NDArray[np.uint8], off: NDArray[np.int64]
-) -> Callable[[str, int], NDArray]:
+def _header_fields(buf: NDArray[np.uint8], off: NDArray[np.int64]) -> Callable[[str, int], NDArray]:
     """``field(code, k)``: the value of dtype ``code`` at byte ``off[i] + k`` of ``buf`` for
     every i -- a zero-copy strided view when the offsets are evenly spaced (a regular
     recording), else one gather. The caller checks ``off + k + itemsize <= buf.size``."""

@@ -208,8 +208,7 @@ def _report(
         bag = out / "runs" / e.name / "bag"
         try:
             reports[e.name] = analyze_bag(bag, label=e.name)
-            tf_window[e.name] = analyze_bag(bag, label=e.name,
-                                            window=(0.0, min(e.tf, duration)))
+            tf_window[e.name] = analyze_bag(bag, label=e.name, window=(0.0, min(e.tf, duration)))
         except Exception as exc:  # noqa: BLE001 - recorded as a failure of that run
             failures[e.name] = f"analysis: {type(exc).__name__}: {exc}"
     claims = evaluate(reports, tf_window)

@@ -67,8 +67,13 @@ def test_mapping_round_trip_and_unknown_key() -> None:
 def test_law_matches_eqs_83_86_written_independently(form, psi_error) -> None:
     model = TwoLinkArm.nominal()
     a_hat = np.linspace(0.1, 0.7, 7)
-    c = AITSMCConfig(a_hat_init=tuple(a_hat), unit_vector=form, psi_error=psi_error,
-                     boundary_epsilon=0.07, mu=0.01)
+    c = AITSMCConfig(
+        a_hat_init=tuple(a_hat),
+        unit_vector=form,
+        psi_error=psi_error,
+        boundary_epsilon=0.07,
+        mu=0.01,
+    )
     ctl = AITSMC(model, c)
     q, dq = np.array([0.9, 1.2]), np.array([0.4, -0.7])
     qd, dqd, ddqd = np.array([1.0, 1.1]), np.array([0.1, -0.2]), np.array([0.5, 0.3])
@@ -81,8 +86,17 @@ def test_law_matches_eqs_83_86_written_independently(form, psi_error) -> None:
     s = e2 + dt * f  # one explicit-Euler step of the integral from I(t0) = 0
     ns = np.linalg.norm(s)
     e6 = e1 if psi_error == "e1" else e2
-    psi = np.array([1, 1 + np.linalg.norm(q), 1 + np.linalg.norm(dq), 1 + np.linalg.norm(dq) ** 2,
-                    1 + np.linalg.norm(_sig(e2, r2)), 1 + np.linalg.norm(_sig(e6, r1)), 1 + ns])
+    psi = np.array(
+        [
+            1,
+            1 + np.linalg.norm(q),
+            1 + np.linalg.norm(dq),
+            1 + np.linalg.norm(dq) ** 2,
+            1 + np.linalg.norm(_sig(e2, r2)),
+            1 + np.linalg.norm(_sig(e6, r1)),
+            1 + ns,
+        ]
+    )
     a_now = _a_after_first_step(c, q, dq, qd, dqd)
     u = s / ns if form == "literal" else s / (ns + 0.07)
     M0, h0 = model.terms(q, dq)
@@ -98,9 +112,17 @@ def _a_after_first_step(c, q, dq, qd, dqd, dt=1e-3):
     e1, e2 = q - qd, dq - dqd
     r2, r1 = c.exponents
     e6 = e1 if c.psi_error == "e1" else e2
-    psi0 = np.array([1, 1 + np.linalg.norm(q), 1 + np.linalg.norm(dq),
-                     1 + np.linalg.norm(dq) ** 2, 1 + np.linalg.norm(_sig(e2, r2)),
-                     1 + np.linalg.norm(_sig(e6, r1)), 1 + np.linalg.norm(e2)])
+    psi0 = np.array(
+        [
+            1,
+            1 + np.linalg.norm(q),
+            1 + np.linalg.norm(dq),
+            1 + np.linalg.norm(dq) ** 2,
+            1 + np.linalg.norm(_sig(e2, r2)),
+            1 + np.linalg.norm(_sig(e6, r1)),
+            1 + np.linalg.norm(e2),
+        ]
+    )
     return np.array(c.a_hat_init) + dt * 100.0 * psi0 * (np.linalg.norm(e2) + c.mu)
 
 
@@ -124,8 +146,14 @@ def test_exact_model_follows_the_terminal_surface_dynamics() -> None:
         return [x[1], -3.0 * _sig(x[1], 7 / 9) - 1.0 * _sig(x[0], 7 / 11)]
 
     for j in range(2):
-        sol = solve_ivp(reduced, (0.0, r.t[-1]), [r.e1[0, j], r.e2[0, j]], rtol=1e-10,
-                        atol=1e-12, t_eval=r.t[::100])
+        sol = solve_ivp(
+            reduced,
+            (0.0, r.t[-1]),
+            [r.e1[0, j], r.e2[0, j]],
+            rtol=1e-10,
+            atol=1e-12,
+            t_eval=r.t[::100],
+        )
         np.testing.assert_allclose(r.e1[::100, j], sol.y[0], atol=5e-3)
     assert (np.abs(r.e1[-1]) < 0.7 * np.abs(r.e1[0])).all()
 
@@ -142,8 +170,9 @@ def test_printed_plus_sign_leaves_the_surface() -> None:
 @pytest.fixture(scope="module")
 def paper_runs():
     sc = paper_scenario(duration=5.0)
-    runs = {form: run("aitsmc", sc, {"unit_vector": form})
-            for form in ("boundary_layer", "literal")}
+    runs = {
+        form: run("aitsmc", sc, {"unit_vector": form}) for form in ("boundary_layer", "literal")
+    }
     runs["dead_zone"] = run("aitsmc", sc, {"a_hat_dead_zone": 0.02})
     return runs
 

@@ -34,8 +34,12 @@ def test_every_mode_builds_by_name_from_none_mapping_or_object(mode) -> None:
         assert isinstance(ctl, cls) and isinstance(ctl, Controller)
         assert ctl.mode == mode
     out = build_controller(mode, model).step(
-        0.0, np.array([1.0, 1.5]), np.array([0.0, -2.0]), np.array([0.2, 2.5]),
-        np.zeros(2), np.zeros(2),
+        0.0,
+        np.array([1.0, 1.5]),
+        np.array([0.0, -2.0]),
+        np.array([0.2, 2.5]),
+        np.zeros(2),
+        np.zeros(2),
     )
     assert out.tau_cmd.shape == (2,) and np.isfinite(out.tau_cmd).all()
     assert out.s.shape == out.z.shape == out.saturated.shape == (2,)
@@ -65,8 +69,13 @@ def test_unknown_mode_option_and_config_type_are_refused() -> None:
 def test_reconfigure_takes_new_gains_and_can_rearm(mode) -> None:
     ctl = build_controller(mode, TwoLinkArm.nominal())
     cfg = CONTROLLERS[mode][1](tau_max=10.0, saturation="clip")
-    args = (np.array([1.0, 1.5]), np.array([0.0, -2.0]), np.array([0.2, 2.5]), np.zeros(2),
-            np.zeros(2))
+    args = (
+        np.array([1.0, 1.5]),
+        np.array([0.0, -2.0]),
+        np.array([0.2, 2.5]),
+        np.zeros(2),
+        np.zeros(2),
+    )
     ctl.step(0.0, *args)
     ctl.reconfigure(cfg, rearm=True)
     out = ctl.step(0.001, *args)
@@ -86,8 +95,12 @@ print(json.dumps({"jit": JIT_ENABLED, "tau": out}))
 def test_new_modes_give_the_same_numbers_without_numba() -> None:
     env = dict(os.environ, TVSMC_JIT="0", PYTHONPATH=str(REPO))
     proc = subprocess.run(
-        [sys.executable, "-c", _SNIPPET, *NEW_MODES], env=env, capture_output=True, text=True,
-        timeout=120, check=True,
+        [sys.executable, "-c", _SNIPPET, *NEW_MODES],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
     )
     res = json.loads(proc.stdout)
     assert res["jit"] is False

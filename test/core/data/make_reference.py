@@ -23,16 +23,33 @@ from tvsmc_ros.core.simulation import SimResult, ideal_scenario, paper_scenario,
 CASES: dict[str, tuple[str, dict[str, Any], bool, dict[str, Any]]] = {
     "paper_rtvsmc": ("rtvsmc", {"duration": 1.2}, True, {}),
     "paper_atvsmc_sign_clip": (
-        "atvsmc", {"duration": 1.2}, True, {"switching": "sign", "saturation": "clip"},
+        "atvsmc",
+        {"duration": 1.2},
+        True,
+        {"switching": "sign", "saturation": "clip"},
     ),
     "physical_atvsmc_tanh_tf07": (
-        "atvsmc", {"duration": 1.0, "gravity_form": "physical"}, True,
+        "atvsmc",
+        {"duration": 1.0, "gravity_form": "physical"},
+        True,
         {"tf": 0.7, "saturation": "tanh", "d_hat_max": 5.0, "lambda_gains": [1.0, 0.5, 0.2]},
     ),
     "ideal_rtvsmc_none": ("rtvsmc", {"duration": 1.2}, False, {"saturation": "none"}),
 }
-FIELDS = ("q", "dq", "e1", "e2", "s", "z", "tau_unsat", "tau_cmd", "tau_applied", "saturated",
-          "q_final", "dq_final")
+FIELDS = (
+    "q",
+    "dq",
+    "e1",
+    "e2",
+    "s",
+    "z",
+    "tau_unsat",
+    "tau_cmd",
+    "tau_applied",
+    "saturated",
+    "q_final",
+    "dq_final",
+)
 PATH = Path(__file__).with_name("sim_reference.json")
 
 
