@@ -36,6 +36,10 @@ TF = 1.0
 PICKUP_S = 6.0
 """[wall s] longest wait for the nodes to act on a new offset: libfaketime rereads the file at
 most every FAKETIME_CACHE_DURATION (1 s) per process, seen to take up to 2 s here."""
+HOLD_S = 2.5
+"""[s] the plant's ``command_timeout`` here: longer than the nodes were seen to disagree on the
+time after a step (up to 2 s), which a real step, seen by every process at once, does not
+cause."""
 
 
 def _offset(path: Path, seconds: float) -> None:
@@ -79,10 +83,18 @@ def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
         # late (66 without libfaketime, 188 with this set)
         FAKETIME_FORCE_MONOTONIC_FIX="0",
     )
-    ov = realtime_overrides(plant={"duration": 0.0}, controller={"tf": TF})
+    # While the nodes disagree on the time the controller refuses every state (stale or
+    # future) and sends nothing: the plant holds its last command for that long instead of
+    # the default 50 ms, after which the arm would fall (949 ms under zero torque in a failed
+    # session-13 run: hanging, it cannot swing back up under tau_max, and never tracked again)
+    ov = realtime_overrides(
+        plant={"duration": 0.0, "command_timeout": HOLD_S, "wait_for_start": True},
+        controller={"tf": TF},
+    )
     _check_preload(env, tmp)
     run = start_graph(tmp, env, ov, ("trajectory", "controller", "plant"), "clock_step_probe")
     try:
+        _start_when_referenced(run)
         ok = run.inj.spin_until(lambda: _tracking(run.inj.seen.diags) is not None, 60.0)
         assert ok, "the realtime graph never tracked before any step\n" + run.all_logs()
         yield run, offset_file
@@ -90,6 +102,32 @@ def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
         codes = stop_graph(run)
     assert all(c == 0 for c in codes.values()), (codes, run.all_logs())
     assert_safe_commands(run)
+
+
+def _start_when_referenced(run: Run) -> None:
+    """Start the plant (``~/start``) once the controller subscribes /reference and a window
+    is out. A realtime plant started earlier integrates under zero torque until the
+    controller has a reference: in a failed session-13 run discovery took 2 s, the arm hung
+    by then and never tracked (as ``tvsmc run`` does, via the recorder's first window)."""
+    from std_srvs.srv import Trigger
+
+    node = run.inj.node
+
+    def referenced() -> bool:
+        subs = node.get_subscriptions_info_by_topic("/reference")
+        return bool(run.inj.seen.references) and any(i.node_name == "controller" for i in subs)
+
+    assert run.inj.spin_until(referenced, 60.0), "no /reference for the controller\n" + (
+        run.all_logs()
+    )
+    client = node.create_client(Trigger, "/plant/start")
+    try:
+        assert run.inj.spin_until(client.service_is_ready, 30.0), "no /plant/start service"
+        future = client.call_async(Trigger.Request())
+        assert run.inj.spin_until(future.done, 30.0), "/plant/start did not answer"
+        assert future.result().success, future.result().message
+    finally:
+        node.destroy_client(client)
 
 
 def _tracking(rows: list[tuple[int, dict[str, np.ndarray]]]) -> int | None:

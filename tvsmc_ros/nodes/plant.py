@@ -506,17 +506,25 @@ class PlantNode(Node):
         Deadlines are monotonic; stamps are system time. A step of the system clock (NTP, a
         resumed virtual machine) would otherwise leave every stamp that far behind or ahead
         of the other nodes' clocks: all states stale to the controller, for good
-        (:func:`tvsmc_ros.core.timebase.follow_clock_step`). The held command is dropped
-        (zero torque until the controller answers a new stamp): after a backward step its
-        stamp would be ahead of every new sample, so it would be neither stale nor replaced.
+        (:func:`tvsmc_ros.core.timebase.follow_clock_step`). A step is no passage of time,
+        so the held command's stamp and the newest published stamp move with the epoch: the
+        command keeps its age (``command_timeout`` judges it as before the step) and a new
+        answer replaces it. Answers to old-epoch stamps still in flight lose against them:
+        older than the held command after a forward step, answering no published sample
+        after a backward one. (Until session 13 the held command was dropped: zero torque
+        until the controller answered a new stamp, which under a step seen by the nodes at
+        different times lasted as long as they disagreed; RELIABILITY.md D16.)
         """
         before = time.monotonic_ns()
         ros_now = time.time_ns()  # the node clock (see _realtime_loop), between the two reads
         after = time.monotonic_ns()
         moved = follow_clock_step(epoch, mono0, self.period_ns, before, ros_now, after)
         if moved != epoch:
+            delta = moved - epoch
             with self._lock:
-                self._held = None  # it answers a stamp of the old epoch: zero until a new one
+                if self._held is not None:
+                    self._held = (self._held[0] + delta, self._held[1])
+            self._published_ns += delta  # read by _on_command, in this same loop thread
             self.get_logger().warning(
                 f"the system clock moved {(moved - epoch) / 1e6:+.1f} ms against the monotonic "
                 "clock: state stamps follow it",
