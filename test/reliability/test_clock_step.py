@@ -66,11 +66,9 @@ def _check_preload(env: dict[str, str], tmp: Path) -> None:
     )
 
 
-@pytest.fixture(scope="module")
-def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
+def faketime_env(ros_env: dict[str, str], offset_file: Path) -> dict[str, str]:
+    """The nodes' environment under libfaketime, reading ``offset_file`` (written: +0 s)."""
     assert FAKETIME_SO.is_file(), f"libfaketime ships no {FAKETIME_SO}"
-    tmp = tmp_path_factory.mktemp("clock_step")
-    offset_file = tmp / "faketime.rc"
     _offset(offset_file, 0.0)
     env = dict(ros_env)
     env.update(
@@ -83,6 +81,14 @@ def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
         # late (66 without libfaketime, 188 with this set)
         FAKETIME_FORCE_MONOTONIC_FIX="0",
     )
+    return env
+
+
+@pytest.fixture(scope="module")
+def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
+    tmp = tmp_path_factory.mktemp("clock_step")
+    offset_file = tmp / "faketime.rc"
+    env = faketime_env(ros_env, offset_file)
     # While the nodes disagree on the time the controller refuses every state (stale or
     # future) and sends nothing: the plant holds its last command for that long instead of
     # the default 50 ms, after which the arm would fall (949 ms under zero torque in a failed
