@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -91,17 +92,55 @@ class Series:
     source: str
     joints: tuple[str, ...]
     t_ns: NDArray[np.int64]
-    q: NDArray[np.float64]
-    qdot: NDArray[np.float64]
-    q_d: NDArray[np.float64]
-    qdot_d: NDArray[np.float64]
-    qddot_d: NDArray[np.float64]
     e1: NDArray[np.float64]
     tau: NDArray[np.float64]
     tau_source: str
     fields: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     controller: str | None = None
     labels: dict[str, str] = field(default_factory=dict)
+    _js: JointStateColumns | None = field(default=None, repr=False, compare=False)
+    _js_idx: NDArray[np.int64] | None = field(default=None, repr=False, compare=False)
+    _ref: TrajectoryColumns | None = field(default=None, repr=False, compare=False)
+
+    # q, qdot and the reference are aligned on first use (cached): the metrics need neither
+    # when the diagnostics carry e1, and on a 1-hour bag they cost about 0.85 s.
+
+    @cached_property
+    def q(self) -> NDArray[np.float64]:
+        """Measured positions [rad]."""
+        return self._measured("position")
+
+    @cached_property
+    def qdot(self) -> NDArray[np.float64]:
+        """Measured velocities [rad/s]."""
+        return self._measured("velocity")
+
+    @property
+    def q_d(self) -> NDArray[np.float64]:
+        """Reference positions [rad]."""
+        return self._reference[0]
+
+    @property
+    def qdot_d(self) -> NDArray[np.float64]:
+        """Reference velocities [rad/s]."""
+        return self._reference[1]
+
+    @property
+    def qddot_d(self) -> NDArray[np.float64]:
+        """Reference accelerations [rad/s²]."""
+        return self._reference[2]
+
+    def _measured(self, name: str) -> NDArray[np.float64]:
+        n = len(self.joints)
+        if self._js is None or self._js_idx is None:
+            return np.full((self.t_ns.size, n), np.nan)
+        return _pick(getattr(self._js, name), self._js_idx, n)
+
+    @cached_property
+    def _reference(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        return _reference_at(self._ref, self.t_ns, len(self.joints))
 
     @property
     def t(self) -> NDArray[np.float64]:
@@ -302,10 +341,6 @@ def _series(bag: Bag, tn: TopicNames, source: str) -> Series:
         raise BagError(f"{source}: {len(js.names)} joints in {tn.joint_states}, {n} in diagnostics")
 
     js_idx = _exact(js.stamp_ns, t_ns) if js is not None else np.full(t_ns.size, -1)
-    q = _pick(js.position, js_idx, n) if js is not None else np.full((t_ns.size, n), np.nan)
-    qdot = _pick(js.velocity, js_idx, n) if js is not None else np.full((t_ns.size, n), np.nan)
-    q_d, qdot_d, qddot_d = _reference_at(ref, t_ns, n)
-    e1 = rows["e1"] if "e1" in rows else q - q_d
 
     if "tau_cmd" in rows:
         tau, tau_source = rows["tau_cmd"], f"{tn.diagnostics} tau_cmd"
@@ -321,19 +356,21 @@ def _series(bag: Bag, tn: TopicNames, source: str) -> Series:
         tau_source = f"{tn.joint_states} effort of the next sample"
     else:
         tau, tau_source = np.full((t_ns.size, n), np.nan), "none"
-    return Series(
+    series = Series(
         source=source,
         joints=joints,
         t_ns=t_ns,
-        q=q,
-        qdot=qdot,
-        q_d=q_d,
-        qdot_d=qdot_d,
-        qddot_d=qddot_d,
-        e1=e1,
+        e1=rows.get("e1", np.empty((0, n))),
         tau=tau,
         tau_source=tau_source,
         fields=rows,
         controller=controller,
         labels=extra,
+        _js=js,
+        _js_idx=js_idx,
+        _ref=ref,
     )
+    if "e1" not in rows:  # without diagnostics e1: from the measurement and the reference
+        # set once on the instance just built (frozen), keeping its cached q and q_d
+        object.__setattr__(series, "e1", series.q - series.q_d)
+    return series
