@@ -561,6 +561,37 @@ class Run:
         return [(t, r) for t, r in self.inj.seen.diags if t > t_ns]
 
 
+SHORT_LEASE_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="short_lease" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseDuration><sec>5</sec></leaseDuration>
+      <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+"""Fast DDS participants that peers drop 5 s after their last announcement (default 20 s)."""
+
+
+def short_lease_env(env: dict[str, str], tmp: Path) -> dict[str, str]:
+    """``env`` with the nodes' Fast DDS participants on :data:`SHORT_LEASE_PROFILE`.
+
+    For graphs whose tests SIGKILL nodes: a killed process's reliable readers keep costing
+    the writers that served them until its participant's lease runs out, and in that window
+    long-lived writers were seen to serve no new reader (RELIABILITY.md D24, D25; session 13:
+    a recorder started seconds after a SIGKILLed one got no /reference in 60 s). With a 5 s
+    lease the window is 5 s, well inside the tests' 60 s waits.
+    """
+    path = tmp / "fastdds_short_lease.xml"
+    path.write_text(SHORT_LEASE_PROFILE, encoding="utf-8")
+    return {
+        **env,
+        "FASTRTPS_DEFAULT_PROFILES_FILE": str(path),  # Fast DDS 2.x (Jazzy)
+        "FASTDDS_DEFAULT_PROFILES_FILE": str(path),  # its newer name
+    }
+
+
 def start_graph(
     tmp: Path, env: dict[str, str], overrides: dict, nodes: tuple[str, ...], probe: str
 ) -> Run:

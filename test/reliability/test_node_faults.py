@@ -27,6 +27,7 @@ from .probes import (
     H_NS,
     Run,
     assert_safe_commands,
+    short_lease_env,
     start_graph,
     start_node,
     stop_graph,
@@ -361,7 +362,8 @@ def lockstep_forever(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
         "plant": {"duration": 0.0, "resend_timeout": 0.2},
         "recorder": {"topics": TOPICS, "flush_period": 0.2, "chunk_size": 64 * 1024},
     }
-    run = start_graph(tmp, ros_env, ov, ("trajectory", "controller", "plant"), "rec_probe")
+    env = short_lease_env(ros_env, tmp)  # SIGKILLs of the controller and of a recorder follow
+    run = start_graph(tmp, env, ov, ("trajectory", "controller", "plant"), "rec_probe")
     try:
         assert run.inj.spin_until(lambda: len(run.inj.seen.states) > 300, 60.0), run.all_logs()
         yield run
