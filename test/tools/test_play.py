@@ -27,7 +27,7 @@ PERIOD_NS = 20_000_000
 # strays, writes JSON to argv[1].
 SUBSCRIBER = textwrap.dedent(
     """
-    import faulthandler, importlib, json, sys, time
+    import faulthandler, importlib, json, os, sys, time
     # a hang (D11: seen once here, in CI of session 7) ends with every thread's stack on stderr,
     # before the test's 60 s wait runs out; the normal run ends within ~32 s
     faulthandler.dump_traceback_later(50, exit=True)
@@ -56,8 +56,13 @@ SUBSCRIBER = textwrap.dedent(
     end = time.monotonic() + 0.3
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.05)
-    json.dump(got, open(out, "w"))
-    rclpy.shutdown()
+    with open(out, "w") as fh:
+        json.dump(got, fh)
+    # Done: leave without the interpreter's finalization, where the garbage collector
+    # destroyed the node after rclpy.shutdown() and Fast DDS's participant teardown
+    # busy-waited for good (D11, native stack in session 13's CI).
+    sys.stdout.flush()
+    os._exit(0)
     """
 )
 
