@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 from tvsmc_ros.graph import realtime_overrides
+from tvsmc_ros.tools.run import request_start
 
 from .probes import Run, assert_safe_commands, start_graph, stop_graph
 
@@ -67,7 +68,8 @@ def _check_preload(env: dict[str, str], tmp: Path) -> None:
 
 
 def faketime_env(ros_env: dict[str, str], offset_file: Path) -> dict[str, str]:
-    """The nodes' environment under libfaketime, reading ``offset_file`` (written: +0 s)."""
+    """The nodes' environment under libfaketime, reading ``offset_file`` (written: +0 s),
+    checked on a child process first (:func:`_check_preload`, in the file's folder)."""
     assert FAKETIME_SO.is_file(), f"libfaketime ships no {FAKETIME_SO}"
     _offset(offset_file, 0.0)
     env = dict(ros_env)
@@ -81,6 +83,7 @@ def faketime_env(ros_env: dict[str, str], offset_file: Path) -> dict[str, str]:
         # late (66 without libfaketime, 188 with this set)
         FAKETIME_FORCE_MONOTONIC_FIX="0",
     )
+    _check_preload(env, offset_file.parent)
     return env
 
 
@@ -97,7 +100,6 @@ def stepped(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[tuple[Run, Path]]:
         plant={"duration": 0.0, "command_timeout": HOLD_S, "wait_for_start": True},
         controller={"tf": TF},
     )
-    _check_preload(env, tmp)
     run = start_graph(tmp, env, ov, ("trajectory", "controller", "plant"), "clock_step_probe")
     try:
         _start_when_referenced(run)
@@ -127,11 +129,8 @@ def _start_when_referenced(run: Run) -> None:
         run.all_logs()
     )
     client = node.create_client(Trigger, "/plant/start")
-    try:
-        assert run.inj.spin_until(client.service_is_ready, 30.0), "no /plant/start service"
-        future = client.call_async(Trigger.Request())
-        assert run.inj.spin_until(future.done, 30.0), "/plant/start did not answer"
-        assert future.result().success, future.result().message
+    try:  # as tvsmc run starts it: re-sent every second until answered (D25)
+        request_start(client, Trigger.Request, run.inj.spin_for, 30.0)
     finally:
         node.destroy_client(client)
 

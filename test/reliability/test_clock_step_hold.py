@@ -15,7 +15,7 @@ import numpy as np
 from tvsmc_ros.graph import realtime_overrides
 
 from .probes import command_msg, start_graph, stop_graph
-from .test_clock_step import PICKUP_S, _check_preload, _offset, faketime_env
+from .test_clock_step import PICKUP_S, _offset, faketime_env
 
 TAU = (1.5, -2.5)
 """[N m] the torque this probe answers with (small: the arm sags slowly under it)."""
@@ -26,7 +26,6 @@ HOLD_S = 6.0
 def test_the_held_command_is_applied_across_a_forward_step(rclpy_ctx, ros_env, tmp_path) -> None:
     offset_file = tmp_path / "faketime.rc"
     env = faketime_env(ros_env, offset_file)
-    _check_preload(env, tmp_path)
     ov = realtime_overrides(plant={"duration": 0.0, "command_timeout": HOLD_S})
     run = start_graph(tmp_path, env, ov, ("plant",), "clock_hold_probe")
     try:

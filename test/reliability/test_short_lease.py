@@ -10,13 +10,11 @@ from __future__ import annotations
 import signal
 import time
 
-from .probes import Injector, start_node, stop_proc
+from .probes import Injector, short_lease_env, start_node, stop_proc
 
 
 def test_a_sigkilled_node_on_the_short_lease_leaves_within_it(rclpy_ctx, ros_env, tmp_path):
     from tvsmc_ros.graph import write_params
-
-    from .probes import short_lease_env
 
     env = short_lease_env(ros_env, tmp_path)
     params = write_params(tmp_path / "params.yaml", {})

@@ -24,7 +24,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -156,6 +156,43 @@ def _overrides(args: argparse.Namespace, bag_dir: Path) -> dict[str, dict[str, A
     return ov
 
 
+def request_start(
+    client: Any,
+    request: Callable[[], Any],
+    spin: Callable[[float], None],
+    timeout: float,
+    resend: float = START_RESEND_S,
+) -> None:
+    """Call the plant's ``/plant/start`` (std_srvs/Trigger ``client``) [timeouts in wall s].
+
+    The request (a new one from ``request()``) is sent again every ``resend`` s until one is
+    answered (D25: a new client's first answer can be lost; the call is idempotent), while
+    ``spin(seconds)`` runs the client's executor. A later request answered "already finished"
+    means an earlier one, whose answer was lost, started the run. Raises :class:`RunError`
+    when the service does not appear, refuses, or nothing answers within ``timeout``.
+    """
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise RunError("the plant's /plant/start service did not appear")
+    deadline = time.monotonic() + timeout
+    futures: list[Any] = []
+    next_send = time.monotonic()
+    while time.monotonic() < deadline:
+        if time.monotonic() >= next_send:
+            futures.append(client.call_async(request()))
+            next_send = time.monotonic() + resend
+        spin(0.05)
+        for k, future in enumerate(futures):
+            result = future.result() if future.done() else None
+            if result is None:
+                continue
+            if result.success or (k > 0 and "already finished" in result.message):
+                return
+            raise RunError(f"the plant refused to start: {result.message}")
+    raise RunError(
+        f"the plant did not answer /plant/start in {timeout:g} s ({len(futures)} requests)"
+    )
+
+
 class _Monitor:
     """A small rclpy node in this process: graph checks, the plant's start service, progress."""
 
@@ -210,30 +247,8 @@ class _Monitor:
         return True
 
     def start_plant(self, timeout: float, resend: float = START_RESEND_S) -> None:
-        """Call ``/plant/start`` [timeouts in wall s]; the request is sent again every
-        ``resend`` s until one is answered (D25: a new client's first answer can be lost;
-        the call is idempotent). A later request answered "already finished" means an
-        earlier one, whose answer was lost, started the run."""
-        if not self._start.wait_for_service(timeout_sec=timeout):
-            raise RunError("the plant's /plant/start service did not appear")
-        deadline = time.monotonic() + timeout
-        futures: list[Any] = []
-        next_send = time.monotonic()
-        while time.monotonic() < deadline:
-            if time.monotonic() >= next_send:
-                futures.append(self._start.call_async(self._trigger.Request()))
-                next_send = time.monotonic() + resend
-            self.spin(0.05)
-            for k, future in enumerate(futures):
-                result = future.result() if future.done() else None
-                if result is None:
-                    continue
-                if result.success or (k > 0 and "already finished" in result.message):
-                    return
-                raise RunError(f"the plant refused to start: {result.message}")
-        raise RunError(
-            f"the plant did not answer /plant/start in {timeout:g} s ({len(futures)} requests)"
-        )
+        """Call ``/plant/start`` (:func:`request_start`) [timeouts in wall s]."""
+        request_start(self._start, self._trigger.Request, self.spin, timeout, resend)
 
     def close(self) -> None:
         self.executor.shutdown()
