@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 import signal
+import subprocess
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -373,14 +374,33 @@ def lockstep_forever(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
     assert_safe_commands(run)
 
 
+def sigkill_quiescent(run: Run, proc: subprocess.Popen[Any]) -> int:
+    """SIGKILL ``proc`` while the lockstep graph is still: the plant, the only source of new
+    work in lockstep, is stopped (SIGSTOP) for 0.2 s first and resumed after the kill.
+
+    A process killed in the middle of a Fast DDS shared-memory push can leave the receiving
+    port's lock held, and every other writer to that port then fails to deliver to it
+    (RELIABILITY.md D26: the probe received nothing from the plant for 10 s after the
+    controller's SIGKILL). A still graph has no push in flight, so the kill tests what it is
+    meant to test, the nodes' answer to a peer that vanishes.
+    """
+    plant = run.procs["plant"]
+    plant.send_signal(signal.SIGSTOP)
+    try:
+        run.inj.spin_for(0.2)  # the last answer and the probe's own traffic drain
+        proc.send_signal(signal.SIGKILL)
+        return proc.wait(timeout=10)
+    finally:
+        plant.send_signal(signal.SIGCONT)
+
+
 class TestLockstep:
     """One lockstep graph: the controller is killed and restarted, then a recorder per signal
     joins, records and is interrupted."""
 
     def test_controller_sigkill_plant_waits_then_continues(self, lockstep_forever: Run) -> None:
         run = lockstep_forever
-        run.procs["controller"].send_signal(signal.SIGKILL)
-        run.procs["controller"].wait(timeout=10)
+        assert sigkill_quiescent(run, run.procs["controller"]) == -signal.SIGKILL
         run.inj.spin_for(0.3)
         t_kill = max(t for t, *_ in run.inj.seen.states)
 
@@ -390,12 +410,14 @@ class TestLockstep:
         # resend_timeout 0.2 s: >= 3 re-sends within about 1 s of plant wall time; waited for
         # rather than timed (RELIABILITY.md D13: after a SIGKILL the probe was seen to receive
         # nothing for > 0.5 s on a loaded machine)
-        ok = run.inj.spin_until(lambda: resent() >= 3, STALL_S)
-        assert ok, f"sample t={t_kill} re-sent {resent()} times in {STALL_S} s"
-        waiting = [t for t, *_ in run.inj.seen.states if t > t_kill]
-        assert waiting == [], "the plant advanced without a controller"
-        assert "re-sending" in run.log("plant")
-        run.restart("controller", "_restarted")
+        try:
+            ok = run.inj.spin_until(lambda: resent() >= 3, STALL_S)
+            assert ok, f"sample t={t_kill} re-sent {resent()} times in {STALL_S} s"
+            waiting = [t for t, *_ in run.inj.seen.states if t > t_kill]
+            assert waiting == [], "the plant advanced without a controller"
+            assert "re-sending" in run.log("plant")
+        finally:  # the class's later tests need a controller even when this one fails
+            run.restart("controller", "_restarted")
         ok = run.inj.spin_until(lambda: len(run.diags_after(t_kill + 500 * H_NS)) > 0, 60.0)
         assert ok, run.all_logs()
         stamps = sorted({t for t, *_ in run.inj.seen.states})
@@ -424,7 +446,10 @@ class TestLockstep:
             n0 = len(run.inj.seen.states)
             assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
             t_sig = run.latest_state()
-            code = stop_proc(rec, sig, timeout=20)
+            if sig == signal.SIGKILL:
+                code = sigkill_quiescent(run, rec)
+            else:
+                code = stop_proc(rec, sig, timeout=20)
         finally:
             if rec.poll() is None:
                 rec.kill()
