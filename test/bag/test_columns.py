@@ -163,6 +163,46 @@ def test_trajectory_points_equal_rosbags(n, m, count, frame, data) -> None:
     assert np.array_equal(cols.positions, np.array(expect_p).reshape(-1, n))
 
 
+@SETTINGS
+@given(n=st.integers(1, 4), m=st.integers(1, 5), count=st.integers(1, 4), data=st.data())
+def test_trajectory_points_with_empty_fields_equal_rosbags(n, m, count, data) -> None:
+    """Points that leave velocities or accelerations empty (in every point, in some, or in
+    none): the field is NaN where empty, else rosbags' values; windows as many as drawn,
+    several in one batch (the reader hands uniformly filled fields over as one block)."""
+    h = 1_000_000
+    empty = {  # per field: which points leave it empty
+        f: data.draw(st.sampled_from(["none", "all", "some"])) for f in ("vel", "acc")
+    }
+    gone = {f: data.draw(st.lists(st.booleans(), min_size=m, max_size=m)) for f in empty}
+    blobs, windows = [], []
+    for head in range(count):
+        pts = []
+        for i in range(m):
+            vals = data.draw(st.lists(finite, min_size=3 * n, max_size=3 * n))
+            fields = [vals[:n], vals[n : 2 * n], vals[2 * n :]]
+            for k, f in ((1, "vel"), (2, "acc")):
+                if empty[f] == "all" or (empty[f] == "some" and gone[f][i]):
+                    fields[k] = []
+            pts.append((i * h, *fields))
+        msg = trajectory(head * m * h, [f"j{i}" for i in range(n)], pts)
+        blobs.append(bytes(TS.serialize_cdr(msg, JT)))
+        windows.append(TS.deserialize_cdr(blobs[-1], JT))
+    buf, spans = _chunk(blobs, [3] * len(blobs))
+    sink = _TrajectorySink("/reference")
+    decode_spans(TRAJECTORY, buf, spans, "test", sink)
+    cols = sink.finish()
+    nan = [np.nan] * n
+    expect = {
+        "positions": [list(p.positions) for w in windows for p in w.points],
+        "velocities": [list(p.velocities) or nan for w in windows for p in w.points],
+        "accelerations": [list(p.accelerations) or nan for w in windows for p in w.points],
+    }
+    assert cols.stamp_ns.tolist() == [k * h for k in range(count * m)]
+    for f, rows in expect.items():
+        got = getattr(cols, f)
+        assert np.array_equal(got, np.array(rows).reshape(-1, n), equal_nan=True), f
+
+
 def test_clock_and_per_message_decoder_equal_rosbags() -> None:
     blobs = [bytes(TS.serialize_cdr(clock(t), CLK)) for t in (5 * NS + 7, 3, 2**31 * NS - 1)]
     buf, spans = _chunk(blobs, [0, 5, 2])

@@ -28,6 +28,7 @@ plus the columns kept, which are preallocated from the topics' message counts.
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
 import re
@@ -37,7 +38,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -309,7 +310,16 @@ class _Plan:
     digit_split: list[tuple[str, int, int]]
     float_offs: NDArray[np.int64]
     float_split: list[tuple[str, int, int]]
-    int_cols: dict[str, tuple[list[str], NDArray[np.int64]]]
+    int_cols: dict[str, tuple[list[tuple[str, int]], NDArray[np.int64]]]
+    """Per int code: the (name, column) pairs handed over one by one, and the byte offsets
+    of every column gathered (grouped point fields included)."""
+    float_groups: list[tuple[str, int, int]] = field(default_factory=list)
+    """``("*.<field>", a, b)``: the float runs ``"<i>.<field>"`` of every point i = 0..m-1
+    (a trajectory's points) lie side by side, in point order, in ``[a, b)`` of the gathered
+    block; ``_extract`` hands them over as one (N, b - a) block instead of m (session 14:
+    the m views per batch cost more than the gathers for 200-point windows)."""
+    int_groups: dict[str, list[tuple[str, int, int]]] = field(default_factory=dict)
+    """Per int code, the same for the integer fields ``"<i>.<field>"`` (columns a..b-1)."""
 
 
 def _byte_cols(offsets: Sequence[int], width: int) -> NDArray[np.int64]:
@@ -353,17 +363,21 @@ def _compile(t: Template, raw: bytes, select: dict[str, NDArray[np.intp]] | None
         digit_offs.extend(range(off, off + w))
     float_offs: list[int] = []
     split: list[tuple[str, int, int]] = []
-    for name, (off, n) in t.floats.items():
+    for name in _point_major(t.floats):
+        off, n = t.floats[name]
         idx = np.arange(n) if select is None or name not in select else select[name]
         first = len(float_offs)
         float_offs.extend(int(off + 8 * i) for i in np.asarray(idx).tolist())
         split.append((name, first, len(float_offs)))
     e = "<" if t.little else ">"
     ints: dict[str, tuple[list[str], list[int]]] = {}
-    for name, (off, icode) in t.ints.items():
+    for name in _point_major(t.ints):
+        off, icode = t.ints[name]
         names, offs = ints.setdefault(e + icode, ([], []))
         names.append(name)
         offs.append(off)
+    float_groups = _groups(split)
+    int_groups = {k: _groups(_columns(v[0])) for k, v in ints.items()}
     return _Plan(
         t=t,
         raw=raw_u8,
@@ -376,9 +390,63 @@ def _compile(t: Template, raw: bytes, select: dict[str, NDArray[np.intp]] | None
         digit_offs=np.asarray(digit_offs, dtype=np.int64),
         digit_split=digit_split,
         float_offs=np.asarray(float_offs, dtype=np.int64),
-        float_split=split,
-        int_cols={k: (v[0], np.asarray(v[1], dtype=np.int64)) for k, v in ints.items()},
+        float_split=_ungrouped(split, float_groups),
+        int_cols={
+            k: (
+                [(n, a) for n, a, _b in _ungrouped(_columns(v[0]), int_groups[k])],
+                np.asarray(v[1], dtype=np.int64),
+            )
+            for k, v in ints.items()
+        },
+        float_groups=float_groups,
+        int_groups=int_groups,
     )
+
+
+def _point_of(name: str) -> tuple[int, str] | None:
+    """``"12.positions"`` -> (12, "positions"); None for a name that is not a point field."""
+    head, dot, rest = name.partition(".")
+    return (int(head), rest) if dot and head.isdigit() else None
+
+
+def _point_major(fields: dict[str, Any]) -> list[str]:
+    """The field names, point fields regrouped field by field (in point order within a
+    field), after the other names in their own order."""
+    plain = [n for n in fields if _point_of(n) is None]
+    points = [(pt[1], pt[0], n) for n in fields if (pt := _point_of(n)) is not None]
+    return plain + [n for _f, _i, n in sorted(points)]
+
+
+def _columns(names: list[str]) -> list[tuple[str, int, int]]:
+    """``(name, i, i + 1)`` for the i-th integer column."""
+    return [(n, i, i + 1) for i, n in enumerate(names)]
+
+
+def _ungrouped(
+    split: list[tuple[str, int, int]], groups: list[tuple[str, int, int]]
+) -> list[tuple[str, int, int]]:
+    """The entries of ``split`` whose field no group of ``groups`` covers."""
+    grouped = {g[2:] for g, _a, _b in groups}
+    return [(n, a, b) for n, a, b in split if (pt := _point_of(n)) is None or pt[1] not in grouped]
+
+
+def _groups(split: list[tuple[str, int, int]]) -> list[tuple[str, int, int]]:
+    """``("*.<field>", a, b)`` for every point field whose runs ``0..m-1`` are consecutive in
+    point order and of one width (what :func:`_point_major` lays out when the points agree)."""
+    runs: dict[str, list[tuple[int, int, int]]] = {}
+    for name, a, b in split:
+        pt = _point_of(name)
+        if pt is not None:
+            runs.setdefault(pt[1], []).append((pt[0], a, b))
+    out = []
+    for f, r in runs.items():
+        widths = {b - a for _i, a, b in r}
+        points = [i for i, _a, _b in r]
+        ends = [(a, b) for _i, a, b in r]
+        adjacent = all(ends[k][1] == ends[k + 1][0] for k in range(len(ends) - 1))
+        if len(widths) == 1 and points == list(range(len(r))) and adjacent:
+            out.append((f"*.{f}", r[0][1], r[-1][2]))
+    return out
 
 
 class _Rows2D:
@@ -468,11 +536,18 @@ def _extract(plan: _Plan, rows: _Rows2D, digits: NDArray[np.uint8] | None) -> Ar
     out: Arrays = {}
     for code, (names, offs) in plan.int_cols.items():
         block = rows.at(code, offs).astype(np.int64)
-        for i, name in enumerate(names):
+        groups = plan.int_groups.get(code, [])
+        for group, a, b in groups:
+            out[group] = block[:, a:b]
+        for name, i in names:
             out[name] = block[:, i]
     floats = rows.at(e + "f8", plan.float_offs)
+    if not t.little:
+        floats = floats.astype(np.float64)
+    for group, a, b in plan.float_groups:
+        out[group] = floats[:, a:b]
     for name, a, b in plan.float_split:
-        out[name] = floats[:, a:b] if t.little else floats[:, a:b].astype(np.float64)
+        out[name] = floats[:, a:b]
     if plan.digit_split:
         assert digits is not None and digits.shape == (rows.n, plan.digit_offs.size)
         values = digits.astype(np.int64)
@@ -823,6 +898,13 @@ class TrajectoryColumns:
     window_stamp_ns: NDArray[np.int64]
 
 
+@functools.lru_cache(maxsize=64)
+def _filled(shape: tuple[tuple[int, ...], ...], n: int) -> tuple[bool, bool, bool]:
+    """Whether every point of a window of this ``shape`` has ``n`` positions, velocities,
+    accelerations (cached: a 200-point window's test costs 15 µs, and a layout repeats)."""
+    return tuple(all(counts[k] == n for counts in shape) for k in range(3))  # type: ignore[return-value]
+
+
 def _take_points(values: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.float64]:
     """Points ``idx`` (flat, row-major over windows x points) of (W, m, n) window values ->
     (len(idx), n): what a boolean (W, m) mask selects, as one ``np.take`` along the points
@@ -854,23 +936,30 @@ class _TrajectorySink:
         n, rows, m = len(names), log_time.size, len(shape)
         head = _stamp_ns(arrays)
         fields = []
+        filled = _filled(shape, n)
         for k, f in enumerate(("positions", "velocities", "accelerations")):
-            if m and n and all(counts[k] == n for counts in shape):  # every point filled
-                # one concatenate of the m (rows, n) blocks: cheaper than np.stack's m expands
-                block = np.concatenate([arrays[f"{i}.{f}"] for i in range(m)], axis=1)
+            if m and n and filled[k]:  # every point filled
+                # the points' (rows, m n) block as the reader grouped it, else one concatenate
+                # of the m (rows, n) blocks (cheaper than np.stack's m expands)
+                block = arrays.get(f"*.{f}")
+                if block is None:
+                    block = np.concatenate([arrays[f"{i}.{f}"] for i in range(m)], axis=1)
                 fields.append(block.reshape(rows, m, n))
                 continue
             block = np.full((rows, m, n), np.nan)
             for i, counts in enumerate(shape):
                 if counts[k] == n:
-                    block[:, i, :] = arrays[f"{i}.{f}"]
+                    if n:  # (n = 0: nothing to copy, and the reader may have grouped the runs)
+                        block[:, i, :] = arrays[f"{i}.{f}"]
                 elif counts[k] != 0:
                     return (names, f"{self.topic}: point {i} {f} has {counts[k]} entries", ())
             fields.append(block)
         tfs = np.zeros((rows, m), dtype=np.int64)
         if m:
-            sec = np.stack([arrays[f"{i}.tfs.sec"] for i in range(m)], axis=1)
-            nsec = np.stack([arrays[f"{i}.tfs.nsec"] for i in range(m)], axis=1)
+            sec, nsec = (
+                arrays[g] if g in arrays else np.stack([arrays[f"{i}{g[1:]}"] for i in range(m)], 1)
+                for g in ("*.tfs.sec", "*.tfs.nsec")
+            )
             tfs[:] = sec * NS + nsec
         return (names, None, (head, log_time, head[:, None] + tfs, *fields))
 
