@@ -532,3 +532,44 @@ def test_rows_start_small_where_the_reservation_is_refused(monkeypatch) -> None:
     assert rows.cols["x"].shape == (1024,)
     rows.add(x=np.arange(2000.0))
     assert np.array_equal(rows.get("x", np.empty(0)), np.r_[np.arange(10.0), np.arange(2000.0)])
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+@pytest.mark.parametrize("refused", [False, True])
+def test_large_columns_are_prefaulted_a_bounded_way_ahead(monkeypatch, order, refused) -> None:
+    """Columns past the prefault threshold: values exact whether the kernel takes the advice
+    or not, and the pages asked for never run more than the ahead window past the rows
+    written, however large the (overstated) count."""
+    asked: list[tuple[int, int]] = []
+    real_later = columns_mod.prefault_later
+
+    def later(owner, address, nbytes):
+        asked.append((address, nbytes))
+        real_later(owner, address, nbytes)
+
+    if refused:
+        monkeypatch.setattr(columns_mod, "prefault", lambda *_a: False)
+    monkeypatch.setattr(columns_mod, "prefault_later", later)
+    rows = columns_mod._Rows(capacity=20_000_000)  # 320 MB reserved for (N, 2) float64
+    if order == "F":
+        rows.fortran.add("x")
+    rng = np.random.default_rng(7)
+    blocks = [rng.standard_normal((int(m), 2)) for m in rng.integers(1, 40_000, 40)]
+    for b in blocks:
+        rows.add(x=b)
+        col, size = rows.cols["x"], rows.size["x"]
+        item = col.strides[0] if order == "C" else col.itemsize
+        ahead = columns_mod._PREFAULT_AHEAD // item
+        assert refused or rows.ready["x"] <= size + ahead  # (refused: never asked again)
+        lanes = (
+            [col.ctypes.data]
+            if order == "C"
+            else [col.ctypes.data + j * col.shape[0] * 8 for j in range(2)]
+        )
+        for address, nbytes in asked:
+            lane = max(base for base in lanes if base <= address)
+            assert (address + nbytes - lane) // item <= size + ahead
+    got = rows.get("x", np.empty((0, 2)))
+    assert np.array_equal(got, np.concatenate(blocks))
+    assert got.flags["F_CONTIGUOUS" if order == "F" else "C_CONTIGUOUS"]
+    assert bool(asked) != refused

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from tvsmc_ros.bag import columns, memory
@@ -97,3 +98,79 @@ def test_blocks_overlapping_in_two_threads_restore_the_advice_once_both_left(
         t.join(10)
     assert seen == {"b after a left": False}  # still off: b's block had not ended
     assert switch(True) is True  # and on again once both had
+
+
+# --- prefaulting ------------------------------------------------------------------------------
+
+
+def _resident_pages(a: np.ndarray) -> int:
+    """Pages of ``a``'s buffer in memory (mincore), the first partial page excluded."""
+    import ctypes
+    import mmap
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    page = mmap.PAGESIZE
+    start = -(-a.ctypes.data // page) * page
+    n = (a.ctypes.data + a.nbytes - start) // page
+    vec = (ctypes.c_ubyte * n)()
+    libc.mincore.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p]
+    assert libc.mincore(ctypes.c_void_p(start), n * page, vec) == 0, ctypes.get_errno()
+    return sum(v & 1 for v in vec)
+
+
+def _fresh(nbytes: int) -> np.ndarray:
+    import mmap
+
+    return np.frombuffer(mmap.mmap(-1, nbytes), dtype=np.uint8)  # untouched anonymous pages
+
+
+def test_prefault_makes_pages_resident_and_changes_no_byte() -> None:
+    a = _fresh(64 << 20)
+    a[: 1 << 20] = np.arange(1 << 20) % 251  # some pages written before
+    before = a[: 1 << 20].copy()
+    assert _resident_pages(a) < (4 << 20) // mmap_page()
+    assert memory.prefault(a.ctypes.data + 12345, a.nbytes - 12345)  # unaligned start
+    assert _resident_pages(a) >= a.nbytes // mmap_page() - 1
+    assert np.array_equal(a[: 1 << 20], before) and not a[1 << 20 :].any()
+
+
+def test_prefault_later_runs_on_its_thread_and_in_a_forked_child() -> None:
+    import os
+    import time
+
+    def populated_soon(a: np.ndarray) -> bool:
+        memory.prefault_later(a, a.ctypes.data, a.nbytes)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            if _resident_pages(a) >= a.nbytes // mmap_page() - 1:
+                return True
+            time.sleep(0.01)
+        return False
+
+    assert populated_soon(_fresh(16 << 20))
+    pid = os.fork()
+    if pid == 0:  # the child has no copy of the parent's thread: it must start its own
+        os._exit(0 if populated_soon(_fresh(16 << 20)) else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+
+
+def test_a_refused_prefault_is_not_asked_again(monkeypatch) -> None:
+    calls: list[int] = []
+
+    def refusing(*args: object) -> int:
+        calls.append(1)
+        return -1
+
+    monkeypatch.setattr(memory, "_usable", True)
+    monkeypatch.setattr(memory, "_madvise", refusing)
+    a = _fresh(1 << 20)
+    assert not memory.prefault(a.ctypes.data, a.nbytes)
+    assert not memory.prefault(a.ctypes.data, a.nbytes)
+    assert calls == [1]
+
+
+def mmap_page() -> int:
+    import mmap
+
+    return mmap.PAGESIZE

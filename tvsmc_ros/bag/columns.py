@@ -43,7 +43,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from tvsmc_ros.bag.memory import no_hugepage_advice
+from tvsmc_ros.bag.memory import no_hugepage_advice, prefault, prefault_later
 from tvsmc_ros.bag.reader import Bag, BagError, ChunkData, MessageSpans, row_view
 from tvsmc_ros.bag.slabs import Slabs
 
@@ -643,6 +643,12 @@ largest column (all diagnostics values, 0.92 GB), which 512 MiB did not: its gro
 refuses the reservation, the column starts small and grows."""
 
 
+_PREFAULT_MIN = 4 << 20
+"""Columns smaller than this are not prefaulted [bytes]."""
+_PREFAULT_AHEAD = 8 << 20
+"""How far past the rows being written a column's pages are prefaulted, per lane [bytes]."""
+
+
 class _Rows:
     """Columns filled in place, block by block: preallocated from the expected row count (the
     topic's message count) when known, else grown by doubling; no concatenation at the end,
@@ -655,6 +661,10 @@ class _Rows:
         self.fortran: set[str] = set()
         """Keys kept in Fortran order (the memory layout earlier versions returned them in,
         which numerical results downstream can depend on in their last bits)."""
+        self.ready: dict[str, int] = {}
+        """Rows of each column whose pages are prefaulted or asked for (small columns: all)."""
+        self.ahead: dict[str, int] = {}
+        """Rows of each column that :data:`_PREFAULT_AHEAD` bytes per lane hold."""
 
     def add(self, **arrays: NDArray) -> None:
         for k, v in arrays.items():
@@ -676,8 +686,36 @@ class _Rows:
                 grown = np.empty(shape, dtype=col.dtype, order=order)
                 grown[:n] = col[:n]
                 self.cols[k] = col = grown
+                self.ready.pop(k, None)  # (copied rows are written: no gain in prefaulting)
+                self.ahead.pop(k, None)
+            if n + m > self.ready.get(k, 0) - self.ahead.get(k, 0) // 2:
+                self._prefault(k, col, n, n + m)
             col[n : n + m] = v
             self.size[k] = n + m
+
+    def _prefault(self, key: str, col: NDArray, n: int, end: int) -> None:
+        """Have the page tables of ``col``'s next rows filled: up to ``end`` now (rows about to
+        be written), and :data:`_PREFAULT_AHEAD` bytes per lane beyond on the background
+        thread, one call per lane (:mod:`tvsmc_ros.bag.memory`); the writes then take no page
+        faults. Small columns are skipped."""
+        if col.nbytes < _PREFAULT_MIN:
+            self.ready[key] = col.shape[0]
+            return
+        start = max(self.ready.get(key, 0), n)  # (rows before n are written already)
+        if col.flags.c_contiguous:
+            lanes, item = [col.ctypes.data], col.strides[0]
+        else:  # Fortran order: one contiguous run of rows per trailing index
+            item = col.itemsize
+            lanes = [col.ctypes.data + j * col.shape[0] * item for j in range(col.size // len(col))]
+        self.ahead[key] = _PREFAULT_AHEAD // item
+        now = min(col.shape[0], max(end, start))
+        stop = min(col.shape[0], max(now, end + self.ahead[key]))
+        for base in lanes:
+            if now > start and not prefault(base + start * item, (now - start) * item):
+                stop = col.shape[0]  # refused: never ask again for this column
+                break
+            prefault_later(col, base + now * item, (stop - now) * item)
+        self.ready[key] = stop
 
     def get(self, key: str, empty: NDArray) -> NDArray:
         """The rows of ``key`` (call once per key: the collector lets go of them)."""
