@@ -25,7 +25,7 @@ CLOCK0_NS = 1_000 * 10**9
 # given rate (optionally /clock before each pair), waits for acknowledgements and exits.
 PUBLISHER = textwrap.dedent(
     """
-    import sys, time
+    import os, sys, time
     import rclpy
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -72,7 +72,7 @@ PUBLISHER = textwrap.dedent(
             time.sleep(wait)
     ok = all(p.wait_for_all_acked(Duration(seconds=5)) for p in pubs)
     print(f"published {n_msgs} acked={ok}", flush=True)
-    rclpy.shutdown()
+    os._exit(0)  # no teardown by the interpreter's finalization (D11: it can hang in Fast DDS)
     """
 )
 
@@ -219,7 +219,7 @@ def test_refuses_existing_output_and_bad_parameters(ros_env, tmp_path: Path) -> 
 # anyone subscribes, then waits until a subscriber has acknowledged them.
 EARLY_PUBLISHER = textwrap.dedent(
     """
-    import sys, time
+    import os, sys, time
     import rclpy
     from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
@@ -241,7 +241,7 @@ EARLY_PUBLISHER = textwrap.dedent(
     ok = pub.wait_for_all_acked(Duration(seconds=10))
     print(f"acked={ok}", flush=True)
     time.sleep(0.5)
-    rclpy.shutdown()
+    os._exit(0)  # no teardown by the interpreter's finalization (D11: it can hang in Fast DDS)
     """
 )
 

@@ -20,7 +20,7 @@ CMD = "/effort_controller/commands"
 
 PUBLISHER = textwrap.dedent(
     """
-    import sys, time
+    import os, signal, sys, time
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -28,6 +28,9 @@ PUBLISHER = textwrap.dedent(
 
     n_msgs, rate = int(sys.argv[1]), float(sys.argv[2])
     rclpy.init()
+    # The test ends this script with SIGTERM: leave at once, between two publishes, with no
+    # teardown by the interpreter's finalization (D11: it can hang in Fast DDS).
+    signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
     node = rclpy.create_node("test_publisher")
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     pj = node.create_publisher(JointState, "/joint_states", qos)
@@ -43,7 +46,7 @@ PUBLISHER = textwrap.dedent(
         wait = t0 + (k + 1) / rate - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-    rclpy.shutdown()
+    os._exit(0)
     """
 )
 
