@@ -2,8 +2,11 @@
 
 Generates (vectorised CDR encoding, zstd chunks with message indexes and a summary) a recording
 of ``--minutes`` minutes at 1 kHz: /joint_states, /effort_controller/commands and
-/tvsmc/diagnostics every sample, a /reference preview window every ``--reference-every`` samples.
-Then, in a fresh subprocess (so peak RSS is that of the reading alone):
+/tvsmc/diagnostics every sample, a /reference preview window of ``--window`` points every
+``--reference-every`` samples (default 20 every 10, the layout of every figure since session 5;
+``--window 200 --reference-every 100`` is what ``tvsmc run`` records with config/params.yaml:
+the same points per second in a tenth of the messages). Then, in a fresh subprocess (so peak
+RSS is that of the reading alone):
 
 * ours: ``read_columns`` over the whole bag (diagnostics rows e1, tau_cmd, saturated kept) and
   ``compute_metrics`` -> messages/s;
