@@ -1,6 +1,7 @@
 """Sim time in lockstep, in this process (real rclpy, no DDS peer needed): the plant sets its own
-node clock from the time it publishes, the trajectory node follows its node clock without a
-/clock subscription of its own, and ``use_sim_time`` cannot change at runtime."""
+node clock from the time it publishes, the controller from the stamps of the states it receives
+(neither reads /clock), the trajectory node follows its node clock without a /clock
+subscription of its own, and ``use_sim_time`` cannot change at runtime."""
 
 from __future__ import annotations
 
@@ -41,6 +42,24 @@ def test_plant_sets_its_own_clock_without_subscribing_clock(sim_time_context: No
         assert node.get_clock().now().nanoseconds == 7 * H_NS
         node._publish_sample(3 * H_NS)  # a restart may take time back: the clock follows
         assert node.get_clock().now().nanoseconds == 3 * H_NS
+    finally:
+        node.destroy_node()
+
+
+def test_controller_clock_follows_the_states_it_receives(sim_time_context: None) -> None:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    node = ControllerNode()
+    try:
+        assert node.get_clock().ros_time_is_active
+        assert _clock_subscriptions(node) == 0, "the controller reads /clock for the stamps"
+        assert node.get_clock().now().nanoseconds == 0
+        for t_ns in (7 * H_NS, 8 * H_NS, 3 * H_NS):  # 3 ms: a restarted plant takes time back
+            js = JointState(name=["joint1", "joint2"], position=[1.0, 1.5], velocity=[0.0, 0.0])
+            js.header.stamp.sec, js.header.stamp.nanosec = t_ns // 10**9, t_ns % 10**9
+            node._on_state(serialize_message(js))  # what the state subscription delivers
+            assert node.get_clock().now().nanoseconds == t_ns
     finally:
         node.destroy_node()
 

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.clock import ClockType
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time as RosTime
 
 from tvsmc_ros.core.timebase import format_stamp_label, join_ns, parse_stamp_label, split_ns
 
@@ -109,6 +112,28 @@ def ns_to_time(t_ns: int) -> Time:
     """A ``builtin_interfaces/Time`` holding ``t_ns`` [ns] (non-negative)."""
     sec, nsec = split_ns(t_ns)
     return Time(sec=sec, nanosec=nsec)
+
+
+def own_sim_clock(node: Node) -> bool:
+    """Make a lockstep node's sim-time clock its own to set (:func:`set_sim_time`): rclpy's
+    TimeSource stops reading /clock for it. Returns whether it did (the node uses sim time).
+
+    For the nodes that see every step's time in the loop's own messages (the plant publishes
+    it, the controller receives it as the state's stamp): each /clock sample cost them one
+    delivery and one callback per step, for the time they already had (ARCHITECTURE.md, Time
+    modes). The clock then shows what /clock would show, when the step happens; ``use_sim_time``
+    itself is fixed at startup (:func:`tvsmc_ros.nodes.params.declare_time_mode`).
+    """
+    if not bool(node.get_parameter("use_sim_time").value):
+        return False
+    node._time_source.detach_node()  # drops the /clock subscription, keeps ROS time on
+    set_sim_time(node, 0)
+    return True
+
+
+def set_sim_time(node: Node, t_ns: int) -> None:
+    """Set the sim-time clock of a node that owns it (:func:`own_sim_clock`) to ``t_ns`` [ns]."""
+    node.get_clock().set_ros_time_override(RosTime(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
 
 
 def make_executor() -> rclpy.executors.Executor:

@@ -80,6 +80,8 @@ from tvsmc_ros.nodes.common import (
     REFERENCE_QOS,
     STREAM_PUB_QOS,
     STREAM_QOS,
+    own_sim_clock,
+    set_sim_time,
 )
 from tvsmc_ros.nodes.messages import (
     CommandCodec,
@@ -208,6 +210,10 @@ class ControllerNode(Node):
         if self.time_mode == "realtime":
             # Every thread: the executor (this one) and the middleware's, which deliver states.
             request_realtime_priority(self.realtime_priority, self.get_logger())
+        # Lockstep with sim time: the node clock is set from each state's stamp, the time the
+        # plant's /clock then says, instead of from /clock (one delivery and one callback a
+        # step less; bench_lockstep, 5 interleaved pairs: faster in 4, +1 to +6 %).
+        self._own_clock = self.time_mode != "realtime" and own_sim_clock(self)
         self.get_logger().info(f"ready: mode {self.mode}, {self.time_mode}")
 
     def _warm_up(self) -> None:
@@ -348,6 +354,8 @@ class ControllerNode(Node):
             self._reject(f"joint state: {exc}")
             return
         self._state_at = time.monotonic()
+        if self._own_clock:
+            set_sim_time(self, state.t_ns)
         if self._starved:
             self._starved = False
             self.get_logger().info("joint states are back: re-arming from the current state")

@@ -56,10 +56,8 @@ from collections.abc import Sequence
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
-from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -77,6 +75,8 @@ from tvsmc_ros.nodes.common import (
     STREAM_PUB_QOS,
     STREAM_QOS,
     make_executor,
+    own_sim_clock,
+    set_sim_time,
 )
 from tvsmc_ros.nodes.loop_diagnostics import encode_diagnostic_array, loop_status
 from tvsmc_ros.nodes.messages import CommandCodec, MessageError, StateCodec, clock_bytes
@@ -101,16 +101,13 @@ class PlantNode(Node):
         self._clock_pub = (
             self.create_publisher(Clock, "/clock", CLOCK_PUB_QOS) if self.lockstep else None
         )
-        self._own_clock = self.lockstep and bool(self.get_parameter("use_sim_time").value)
-        if self._own_clock:
-            # The plant is the time source: with use_sim_time its node clock is set from the
-            # time it publishes, when it publishes it, instead of from its own /clock through
-            # DDS (rclpy's TimeSource subscription). That loopback reader cost every /clock
-            # publish a delivery and the plant a callback per step: a median -11 % steps/s on
-            # the bare message pattern (bench/bench_lockstep.py floor, 6 interleaved rounds;
-            # ARCHITECTURE.md "Time modes").
-            self._time_source.detach_node()  # drops the /clock subscription, keeps ROS time on
-            self._set_node_time(0)
+        # The plant is the time source: with use_sim_time its node clock is set from the
+        # time it publishes, when it publishes it, instead of from its own /clock through
+        # DDS (rclpy's TimeSource subscription). That loopback reader cost every /clock
+        # publish a delivery and the plant a callback per step: a median -11 % steps/s on
+        # the bare message pattern (bench/bench_lockstep.py floor, 6 interleaved rounds;
+        # ARCHITECTURE.md "Time modes").
+        self._own_clock = self.lockstep and own_sim_clock(self)
         self._js_pub = self.create_publisher(JointState, "/joint_states", STREAM_PUB_QOS)
         # Realtime: the commands are taken by the loop thread itself, through a hidden helper
         # node whose own executor the loop spins while it waits for the answer
@@ -283,13 +280,7 @@ class PlantNode(Node):
         ):
             self._clock_pub.publish(clock_bytes(t_ns))
             if self._own_clock:
-                self._set_node_time(t_ns)
-
-    def _set_node_time(self, t_ns: int) -> None:
-        """Set this node's sim-time clock to ``t_ns`` [ns] (what /clock has just said)."""
-        self.get_clock().set_ros_time_override(
-            RosTime(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
-        )
+                set_sim_time(self, t_ns)  # what /clock has just said
 
     # --- lockstep ----------------------------------------------------------------------------
 
