@@ -44,6 +44,7 @@ trajectory:
       duration: 2.0
     control_period: 0.001
     preview_points: 200
+    lockstep_nice: 10            # lockstep: this process niced (off the loop's critical path)
     joint_names: [joint1, joint2]
 
 controller:

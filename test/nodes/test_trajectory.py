@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
@@ -93,3 +94,43 @@ def test_unknown_profile_is_refused(rclpy_context, ros_env, tmp_path):
     code = g.wait("trajectory", timeout=20.0)
     g.stop()
     assert code == 2 and "profile='spiral' refused" in g.log("trajectory"), g.log("trajectory")
+
+
+def _thread_niceness(pid: int) -> list[int]:
+    """Niceness of every thread of process ``pid`` (/proc/<pid>/task/<tid>/stat field 19)."""
+    from pathlib import Path
+
+    out = []
+    for stat in Path(f"/proc/{pid}/task").glob("*/stat"):
+        fields = stat.read_text().rsplit(")", 1)[1].split()
+        out.append(int(fields[16]))  # field 19 of the whole line: after pid, (comm), state...
+    return out
+
+
+@pytest.mark.parametrize("nice", [10, 0])
+def test_lockstep_process_runs_niced(rclpy_context, ros_env, tmp_path, nice: int) -> None:
+    """``lockstep_nice``: every thread of the lockstep trajectory process (the middleware's
+    included) that much nicer than this test's; 0 leaves them alone. Windows still go out."""
+    import os
+
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    g = start_graph(tmp_path, ros_env, {"trajectory": {"lockstep_nice": nice}}, ("trajectory",))
+    probe = Probe("test_probe_traj_nice")
+    try:
+        got = _windows(probe)
+        assert probe.spin_until(lambda: len(got) >= 1, timeout=20.0), logs(g)
+        levels = _thread_niceness(g.procs["trajectory"].pid)
+        assert len(levels) > 3 and set(levels) == {min(base + nice, 19)}, (levels, logs(g))
+    finally:
+        g.stop()
+        probe.close()
+
+
+@pytest.mark.parametrize("bad", [-1, 20, 2.5, "high"])
+def test_a_bad_lockstep_nice_is_refused_at_start(ros_env, tmp_path, bad) -> None:
+    g = start_graph(tmp_path, ros_env, {"trajectory": {"lockstep_nice": bad}}, ("trajectory",))
+    try:
+        assert g.wait("trajectory", timeout=20.0) != 0
+        assert "lockstep_nice" in g.log("trajectory"), logs(g)
+    finally:
+        g.stop()

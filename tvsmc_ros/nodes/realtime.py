@@ -20,6 +20,11 @@ optional and reported when refused:
   timer's, against 93.2-97.0 % and 0.93-1.68x with only the plant's loop thread and the
   controller's executor thread (docs/ARCHITECTURE.md, session 11). The one-thread variant
   used before that was removed in session 13 (no caller left).
+* ``process_nice(increment)``: the opposite for a process off the loop's critical path (the
+  lockstep trajectory node, which publishes its windows 100 steps ahead of need): every thread
+  ``increment`` nicer (``renice``), so that on a loaded machine the plant and the controller
+  get the CPU first (session 14: faster in 4 of 5 interleaved pairs of ``bench_lockstep.py``).
+  Raising niceness needs no privilege.
 * ``GIL_SWITCH_INTERVAL_S``: a thread waiting for the GIL asks the holder to drop it after
   ``sys.getswitchinterval()`` (5 ms by default); a 1 kHz loop sharing its process with an
   executor thread needs the hand-off well under a period.
@@ -35,6 +40,7 @@ from typing import Protocol
 __all__ = [
     "GIL_SWITCH_INTERVAL_S",
     "lower_timer_slack",
+    "process_nice",
     "process_realtime_scheduling",
     "request_realtime_priority",
     "shorten_gil_switch_interval",
@@ -101,6 +107,32 @@ def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
             continue  # the thread has ended
         if refused is not None:
             return refused, done
+        done += 1
+    return None, done
+
+
+def process_nice(increment: int) -> tuple[str | None, int]:
+    """Make every thread of this process ``increment`` nicer (Linux: niceness is per thread,
+    ``/proc/self/task``; threads started later inherit it); 0 leaves them alone.
+
+    Returns (None, threads changed), else (why it failed, threads changed before). Niceness
+    stops at 19; a thread that ends meanwhile is skipped.
+    """
+    if increment <= 0:
+        return None, 0
+    try:
+        tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError as exc:
+        return f"cannot list this process's threads ({exc}); niceness unchanged", 0
+    done = 0
+    for tid in tids:
+        try:
+            now = os.getpriority(os.PRIO_PROCESS, tid)
+            os.setpriority(os.PRIO_PROCESS, tid, min(now + increment, 19))
+        except ProcessLookupError:
+            continue
+        except OSError as exc:
+            return f"niceness +{increment} refused ({exc})", done
         done += 1
     return None, done
 

@@ -45,6 +45,7 @@ from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_PUB_QOS, time_to_ns
 from tvsmc_ros.nodes.messages import reference_bytes
 from tvsmc_ros.nodes.params import declare, declare_time_mode
 from tvsmc_ros.nodes.process import run_node
+from tvsmc_ros.nodes.realtime import process_nice
 
 #: Options of each profile: name -> (default, description); parameters ``<profile>.<name>``.
 PROFILE_OPTIONS: dict[str, dict[str, tuple[Any, str]]] = {
@@ -63,6 +64,15 @@ PROFILE_OPTIONS: dict[str, dict[str, tuple[Any, str]]] = {
         "duration": (2.0, "length of the move [s]"),
     },
 }
+
+
+LOCKSTEP_NICE_DEFAULT = 10
+"""Default ``lockstep_nice``. In lockstep the plant and the controller take turns on the loop's
+critical path while this node wakes at every /clock sample (about 145 µs of CPU a step here):
+niced, it yields the CPU to them on a loaded machine. ``bench_lockstep.py``, 5 interleaved
+pairs (session 14): 2656-2754 against 2424-2661 steps/s, faster in 4 (one tie), every round
+>= 70 % of its ping-pong against 3 of 5. A window is still published 100 steps before it is
+needed; a late one makes the controller wait, never lose a sample (ARCHITECTURE.md)."""
 
 
 class TrajectoryNode(Node):
@@ -102,6 +112,21 @@ class TrajectoryNode(Node):
         self.published = 0
         self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_PUB_QOS)
         self.window_k0 = 0
+        nice = declare(
+            self,
+            "lockstep_nice",
+            LOCKSTEP_NICE_DEFAULT,
+            "lockstep: niceness added to every thread of this process, 0-19 (its windows go "
+            "out 100 steps ahead of need: off the loop's critical path); 0 leaves it",
+        )
+        if not isinstance(nice, int) or isinstance(nice, bool) or not 0 <= nice <= 19:
+            raise ConfigError("lockstep_nice", nice, "must be an integer in 0..19")
+        if self.time_mode == "lockstep" and nice:
+            failed, threads = process_nice(nice)
+            if failed is not None:
+                self.get_logger().warning(f"process: {failed}")
+            else:
+                self.get_logger().info(f"process: niceness +{nice} for its {threads} threads")
         if self.time_mode == "lockstep":
             self.epoch_ns = 0
             if self.get_parameter("use_sim_time").value:
