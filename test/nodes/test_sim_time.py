@@ -22,8 +22,10 @@ H_NS = 1_000_000
 
 @pytest.fixture(scope="module")
 def sim_time_context(_module_domain: None) -> Iterator[None]:
-    """rclpy initialised with ``use_sim_time:=true`` for every node of this module."""
-    rclpy.init(args=["--ros-args", "-p", "use_sim_time:=true"])
+    """rclpy initialised with ``use_sim_time:=true`` for every node of this module; and
+    ``lockstep_nice:=0``: a lockstep trajectory node renices its whole process, here the test
+    session's own."""
+    rclpy.init(args=["--ros-args", "-p", "use_sim_time:=true", "-p", "lockstep_nice:=0"])
     yield
     rclpy.try_shutdown()
 
@@ -80,7 +82,11 @@ def test_use_sim_time_is_fixed_at_runtime(sim_time_context: None, node_cls: type
 
 
 def test_trajectory_follows_its_node_clock(sim_time_context: None) -> None:
+    import os
+
+    before = os.getpriority(os.PRIO_PROCESS, 0)
     node = TrajectoryNode()
+    assert os.getpriority(os.PRIO_PROCESS, 0) == before, "the test session was reniced"
     try:
         # one /clock subscription: the node clock's (rclpy TimeSource), none of its own
         assert _clock_subscriptions(node) == 1

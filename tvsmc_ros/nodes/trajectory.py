@@ -72,7 +72,9 @@ critical path while this node wakes at every /clock sample (about 145 µs of CPU
 niced, it yields the CPU to them on a loaded machine. ``bench_lockstep.py``, 5 interleaved
 pairs (session 14): 2656-2754 against 2424-2661 steps/s, faster in 4 (one tie), every round
 >= 70 % of its ping-pong against 3 of 5. A window is still published 100 steps before it is
-needed; a late one makes the controller wait, never lose a sample (ARCHITECTURE.md)."""
+needed; a late one makes the controller wait, never lose a sample (ARCHITECTURE.md). It renices
+the whole process: where the node shares its process with others (a composed container, an
+in-process test), set 0."""
 
 
 class TrajectoryNode(Node):
