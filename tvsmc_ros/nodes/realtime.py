@@ -35,6 +35,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+from collections.abc import Callable
 from typing import Protocol
 
 __all__ = [
@@ -95,14 +96,21 @@ def process_realtime_scheduling(priority: int) -> tuple[str | None, int]:
         return None, 0
     if not _fifo_available():
         return _UNAVAILABLE, 0
+    return _every_thread(lambda tid: _set_fifo(tid, priority), "running at normal priority")
+
+
+def _every_thread(apply: Callable[[int], str | None], unchanged: str) -> tuple[str | None, int]:
+    """``apply(tid)`` to every thread of this process (``/proc/self/task``) until one refuses
+    (returns why); a thread that ends meanwhile is skipped. Returns (None or the refusal,
+    threads done); ``unchanged`` ends the message when the threads cannot be listed."""
     try:
         tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
     except OSError as exc:
-        return f"cannot list this process's threads ({exc}); running at normal priority", 0
+        return f"cannot list this process's threads ({exc}); {unchanged}", 0
     done = 0
     for tid in tids:
         try:
-            refused = _set_fifo(tid, priority)
+            refused = apply(tid)
         except ProcessLookupError:
             continue  # the thread has ended
         if refused is not None:
@@ -120,21 +128,18 @@ def process_nice(increment: int) -> tuple[str | None, int]:
     """
     if increment <= 0:
         return None, 0
-    try:
-        tids = sorted(int(t) for t in os.listdir("/proc/self/task"))
-    except OSError as exc:
-        return f"cannot list this process's threads ({exc}); niceness unchanged", 0
-    done = 0
-    for tid in tids:
+
+    def renice(tid: int) -> str | None:
         try:
             now = os.getpriority(os.PRIO_PROCESS, tid)
             os.setpriority(os.PRIO_PROCESS, tid, min(now + increment, 19))
         except ProcessLookupError:
-            continue
+            raise
         except OSError as exc:
-            return f"niceness +{increment} refused ({exc})", done
-        done += 1
-    return None, done
+            return f"niceness +{increment} refused ({exc})"
+        return None
+
+    return _every_thread(renice, "niceness unchanged")
 
 
 class _Logger(Protocol):
