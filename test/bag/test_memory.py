@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import mmap
+
 import numpy as np
 import pytest
 
@@ -106,7 +108,6 @@ def test_blocks_overlapping_in_two_threads_restore_the_advice_once_both_left(
 def _resident_pages(a: np.ndarray) -> int:
     """Pages of ``a``'s buffer in memory (mincore), the first partial page excluded."""
     import ctypes
-    import mmap
 
     libc = ctypes.CDLL(None, use_errno=True)
     page = mmap.PAGESIZE
@@ -119,8 +120,6 @@ def _resident_pages(a: np.ndarray) -> int:
 
 
 def _fresh(nbytes: int) -> np.ndarray:
-    import mmap
-
     return np.frombuffer(mmap.mmap(-1, nbytes), dtype=np.uint8)  # untouched anonymous pages
 
 
@@ -128,9 +127,9 @@ def test_prefault_makes_pages_resident_and_changes_no_byte() -> None:
     a = _fresh(64 << 20)
     a[: 1 << 20] = np.arange(1 << 20) % 251  # some pages written before
     before = a[: 1 << 20].copy()
-    assert _resident_pages(a) < (4 << 20) // mmap_page()
+    assert _resident_pages(a) < (4 << 20) // mmap.PAGESIZE
     assert memory.prefault(a.ctypes.data + 12345, a.nbytes - 12345)  # unaligned start
-    assert _resident_pages(a) >= a.nbytes // mmap_page() - 1
+    assert _resident_pages(a) >= a.nbytes // mmap.PAGESIZE - 1
     assert np.array_equal(a[: 1 << 20], before) and not a[1 << 20 :].any()
 
 
@@ -142,7 +141,7 @@ def test_prefault_later_runs_on_its_thread_and_in_a_forked_child() -> None:
         memory.prefault_later(a, a.ctypes.data, a.nbytes)
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:
-            if _resident_pages(a) >= a.nbytes // mmap_page() - 1:
+            if _resident_pages(a) >= a.nbytes // mmap.PAGESIZE - 1:
                 return True
             time.sleep(0.01)
         return False
@@ -168,9 +167,3 @@ def test_a_refused_prefault_is_not_asked_again(monkeypatch) -> None:
     assert not memory.prefault(a.ctypes.data, a.nbytes)
     assert not memory.prefault(a.ctypes.data, a.nbytes)
     assert calls == [1]
-
-
-def mmap_page() -> int:
-    import mmap
-
-    return mmap.PAGESIZE

@@ -123,13 +123,13 @@ class TrajectoryNode(Node):
         )
         if not isinstance(nice, int) or isinstance(nice, bool) or not 0 <= nice <= 19:
             raise ConfigError("lockstep_nice", nice, "must be an integer in 0..19")
-        if self.time_mode == "lockstep" and nice:
-            failed, threads = process_nice(nice)
-            if failed is not None:
-                self.get_logger().warning(f"process: {failed}")
-            else:
-                self.get_logger().info(f"process: niceness +{nice} for its {threads} threads")
         if self.time_mode == "lockstep":
+            if nice:
+                failed, threads = process_nice(nice)
+                if failed is not None:
+                    self.get_logger().warning(f"process: {failed}")
+                else:
+                    self.get_logger().info(f"process: niceness +{nice} for its {threads} threads")
             self.epoch_ns = 0
             if self.get_parameter("use_sim_time").value:
                 # The node clock already follows /clock (rclpy's TimeSource): act on its
