@@ -38,6 +38,7 @@ EXTRAS = {
         "libfaketime>=3.0",
         "py-spy>=0.3",
         "ruff>=0.17,<0.18",  # minor pinned: test_lint checks `ruff format`, whose style can change
+        "mypy>=2.4,<2.5",  # minor pinned: test_lint checks the package, new releases add checks
         "colcon-core>=0.15",
         "colcon-ros>=0.4",
         "colcon-python-setup-py>=0.2.8",

@@ -17,7 +17,7 @@ MODULES = [
     "rosgraph_msgs.msg", "std_srvs.srv", "diagnostic_msgs.msg", "builtin_interfaces.msg", "rcl_interfaces.msg",
     "ament_index_python", "numpy", "scipy", "mcap", "zstandard", "yaml", "matplotlib", "rich",
     "pytest", "rosbags", "mcap_ros2", "hypothesis", "dask", "distributed", "colcon_core", "colcon_ros",
-    "colcon_python_setup_py", "libfaketime",
+    "colcon_python_setup_py", "libfaketime", "mypy",
 ]
 missing = []
 for name in MODULES:

@@ -1,4 +1,5 @@
-"""ruff over the package, the tests and the benchmarks, with the repo's ruff.toml."""
+"""ruff over the package, the tests and the benchmarks, with the repo's ruff.toml; mypy over the
+package, with the ``[mypy]`` section of setup.cfg (strict)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,19 @@ def _ruff(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[s
         capture_output=True,
         text=True,
         timeout=120,
+        check=False,
+    )
+
+
+def _mypy(*args: str) -> subprocess.CompletedProcess[str]:
+    if importlib.util.find_spec("mypy") is None:
+        pytest.fail("mypy is not installed in this Python: pip install -e '.[test]'")
+    return subprocess.run(
+        [sys.executable, "-m", "mypy", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
         check=False,
     )
 
@@ -77,3 +91,22 @@ def test_ruff_format_uses_the_repo_config() -> None:
     assert len(long_call.rstrip("\n")) == 98
     assert check(long_call) == 0
     assert check("value = ( 1 )\n") == 1
+
+
+def test_mypy_is_clean() -> None:
+    """The package type-checks (``files``, strictness and the untyped third-party modules are
+    set in setup.cfg)."""
+    result = _mypy()
+    assert result.returncode == 0, f"mypy failed:\n{result.stdout}{result.stderr}"
+    assert "no issues found" in result.stdout, result.stdout
+
+
+def test_mypy_uses_the_repo_config(tmp_path: Path) -> None:
+    """An unannotated function and a wrong return type are reported: proves setup.cfg's
+    ``strict`` is in force (mypy's default skips unannotated functions)."""
+    probe = tmp_path / "typing_probe.py"
+    probe.write_text("def f(x):\n    return x\n\n\ndef g() -> int:\n    return 'a'\n")
+    result = _mypy("--cache-dir", str(tmp_path / "cache"), str(probe))
+    assert result.returncode == 1, result.stdout + result.stderr
+    for code in ("[no-untyped-def]", "[return-value]"):
+        assert code in result.stdout, f"{code} not reported:\n{result.stdout}"

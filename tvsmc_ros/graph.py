@@ -12,6 +12,7 @@ a parameters file from ``config/params.yaml`` with per-node overrides.
 from __future__ import annotations
 
 import copy
+import functools
 import os
 import signal
 import subprocess
@@ -192,7 +193,7 @@ class Graph:
         t0 = time.monotonic()
         codes: dict[str, int] = {}
         for name, p in self.procs.items():
-            code = wait_reporting_hang(p, t0, grace, lambda text, n=name: self._append_log(n, text))
+            code = wait_reporting_hang(p, t0, grace, functools.partial(self._append_log, name))
             codes[name] = -signal.SIGKILL if code is None else code
         for log in self._logs.values():
             log.close()

@@ -49,7 +49,7 @@ def test_advance_is_rk4_of_the_clipped_command() -> None:
 
 def test_generic_model_path_is_bit_identical_to_the_fast_path() -> None:
     fast, slow = _paper_plant(), _paper_plant(GenericTwoLink(TwoLinkArm.true_plant().params))
-    assert fast._fast and not slow._fast
+    assert fast._arm is not None and slow._arm is None
     rng = np.random.default_rng(1)
     for k in range(50):
         tau = rng.uniform(-60, 60, 2)

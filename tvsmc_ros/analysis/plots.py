@@ -15,6 +15,7 @@ import re
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -54,7 +55,7 @@ def _envelope(
     return tt, yy
 
 
-def _plot(ax: Axes, t: NDArray, y: NDArray, **kw: object) -> None:
+def _plot(ax: Axes, t: NDArray[Any], y: NDArray[Any], **kw: object) -> None:
     tt, yy = _envelope(t, y)
     ax.plot(tt, yy, **kw)  # type: ignore[arg-type]
 
@@ -68,7 +69,7 @@ def _title(r: BagReport) -> str:
     return ", ".join(parts)
 
 
-def _figure(rows: int, cols: int, title: str) -> tuple[Figure, NDArray]:
+def _figure(rows: int, cols: int, title: str) -> tuple[Figure, NDArray[Any]]:
     width = 9.0 if cols == 1 else 5.0 * cols + 1.0
     fig = Figure(figsize=(width, 2.6 * rows + 1.0), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)

@@ -38,7 +38,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,7 +76,7 @@ evenly spaced messages are read through zero-copy strided views."""
 Meta = tuple[object, ...]
 Item = tuple[object, ...]
 """Rows prepared by a collector from one decoded layout, to be checked and kept by ``add``."""
-Arrays = dict[str, NDArray]
+Arrays = dict[str, NDArray[Any]]
 Selection = slice | NDArray[np.intp] | None
 """Columns of Float64MultiArray ``data`` to keep: a slice, an index array, or None for all."""
 
@@ -488,7 +488,7 @@ class _Rows2D:
         rows = self.at("u1", np.arange(self.length, dtype=np.int64))[keep]
         return _Rows2D(rows.reshape(-1), 0, self.length, rows.shape[0], self.length)
 
-    def at(self, code: str, offsets: NDArray[np.int64]) -> NDArray:
+    def at(self, code: str, offsets: NDArray[np.int64]) -> NDArray[Any]:
         """Values of dtype ``code`` at byte ``offsets`` of every row -> contiguous (N, K).
 
         Every offset must satisfy ``0 <= offset <= L - itemsize`` (the plan's offsets do, by
@@ -630,7 +630,8 @@ def decode_spans(
 
 
 def _stamp_ns(arrays: Arrays, name: str = "stamp") -> NDArray[np.int64]:
-    return arrays[f"{name}.sec"] * NS + arrays[f"{name}.nsec"]
+    ns: NDArray[np.int64] = arrays[f"{name}.sec"] * NS + arrays[f"{name}.nsec"]
+    return ns
 
 
 _I64_MAX = np.iinfo(np.int64).max
@@ -656,7 +657,7 @@ class _Rows:
 
     def __init__(self, capacity: int = 0) -> None:
         self.capacity = max(int(capacity), 0)
-        self.cols: dict[str, NDArray] = {}
+        self.cols: dict[str, NDArray[Any]] = {}
         self.size: dict[str, int] = {}
         self.fortran: set[str] = set()
         """Keys kept in Fortran order (the memory layout earlier versions returned them in,
@@ -666,7 +667,7 @@ class _Rows:
         self.ahead: dict[str, int] = {}
         """Rows of each column that :data:`_PREFAULT_AHEAD` bytes per lane hold."""
 
-    def add(self, **arrays: NDArray) -> None:
+    def add(self, **arrays: NDArray[Any]) -> None:
         for k, v in arrays.items():
             m = v.shape[0]
             n = self.size.get(k, 0)
@@ -674,7 +675,7 @@ class _Rows:
             if col is None:
                 row_bytes = max(v.dtype.itemsize * int(np.prod(v.shape[1:], dtype=np.int64)), 1)
                 cap = max(min(self.capacity, _ROWS_MAX_PREALLOC // row_bytes), m, 1024)
-                order = "F" if k in self.fortran else "C"
+                order: Literal["C", "F"] = "F" if k in self.fortran else "C"
                 try:
                     col = np.empty((cap, *v.shape[1:]), dtype=v.dtype, order=order)
                 except MemoryError:  # a small machine refusing the reservation: grow instead
@@ -693,7 +694,7 @@ class _Rows:
             col[n : n + m] = v
             self.size[k] = n + m
 
-    def _prefault(self, key: str, col: NDArray, n: int, end: int) -> None:
+    def _prefault(self, key: str, col: NDArray[Any], n: int, end: int) -> None:
         """Have the page tables of ``col``'s next rows filled: up to ``end`` now (rows about to
         be written), and :data:`_PREFAULT_AHEAD` bytes per lane beyond on the background
         thread, one call per lane (:mod:`tvsmc_ros.bag.memory`); the writes then take no page
@@ -717,7 +718,7 @@ class _Rows:
             prefault_later(col, base + now * item, (stop - now) * item)
         self.ready[key] = stop
 
-    def get(self, key: str, empty: NDArray) -> NDArray:
+    def get(self, key: str, empty: NDArray[Any]) -> NDArray[Any]:
         """The rows of ``key`` (call once per key: the collector lets go of them)."""
         col = self.cols.pop(key, None)
         n = self.size.pop(key, 0)
@@ -956,7 +957,11 @@ class _TrajectorySink:
     def __init__(self, topic: str) -> None:
         self.topic = topic
         self.names: tuple[str, ...] | None = None
-        self.pending: list[tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]] = []
+        self.pending: list[
+            tuple[
+                NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]
+            ]
+        ] = []
         self.kept = _Rows()
         self.windows: list[NDArray[np.int64]] = []
 
@@ -1016,13 +1021,13 @@ class _TrajectorySink:
             return
         m_max = max(p[2].shape[1] for p in self.pending)
 
-        def pad(a: NDArray, fill: float) -> NDArray:
+        def pad(a: NDArray[Any], fill: float) -> NDArray[Any]:
             if a.ndim == 1 or a.shape[1] == m_max:
                 return a
             width = [(0, 0), (0, m_max - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
             return np.pad(a, width, constant_values=fill)
 
-        def cat(k: int, fill: float) -> NDArray:
+        def cat(k: int, fill: float) -> NDArray[Any]:
             parts = [pad(p[k], fill) for p in self.pending]
             return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
@@ -1047,7 +1052,8 @@ class _TrajectorySink:
         self.windows.append(head[:last] if not final else head)
         self.pending = []
         if not final:
-            w = (head[last:], log_t[last:], pts[last:], *(v[last:] for v in vals))
+            p_, v_, a_ = (x[last:] for x in vals)
+            w = (head[last:], log_t[last:], pts[last:], p_, v_, a_)
             self.pending = [w]
 
     @staticmethod
@@ -1119,9 +1125,9 @@ class _TrajectorySink:
             keep = np.ones(order.size, dtype=bool)
             keep[:-1] = stamp[order[1:]] != stamp[order[:-1]]  # equal stamps: the later wins
             order = order[keep]
-        get = [self.kept.get(k, np.empty((0, n)))[order] for k in ("p", "v", "a")]
+        p, v, a = (self.kept.get(k, np.empty((0, n)))[order] for k in ("p", "v", "a"))
         windows = np.concatenate(self.windows) if self.windows else np.empty(0, np.int64)
-        return TrajectoryColumns(self.names or (), stamp[order], *get, np.sort(windows))
+        return TrajectoryColumns(self.names or (), stamp[order], p, v, a, np.sort(windows))
 
 
 @dataclass(frozen=True)

@@ -109,7 +109,8 @@ class OfferedQos:
 
 def dump_yaml(node: Any) -> str:
     """Block-style YAML with the keys in insertion order."""
-    return yaml.safe_dump(node, sort_keys=False, default_flow_style=False, width=1000)
+    text: str = yaml.safe_dump(node, sort_keys=False, default_flow_style=False, width=1000)
+    return text
 
 
 def dump_qos_list(profiles: Sequence[OfferedQos]) -> str:

@@ -21,7 +21,7 @@ import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 import zstandard
@@ -385,9 +385,9 @@ class ByteViews:
 
     def __init__(self, buf: NDArray[np.uint8]) -> None:
         self.buf = buf
-        self._views: dict[str, NDArray] = {}
+        self._views: dict[str, NDArray[Any]] = {}
 
-    def typed(self, code: str) -> NDArray:
+    def typed(self, code: str) -> NDArray[Any]:
         """The stride-1 view of dtype ``code``."""
         view = self._views.get(code)
         if view is None:
@@ -397,9 +397,12 @@ class ByteViews:
             self._views[code] = view
         return view
 
-    def gather(self, code: str, starts: NDArray[np.int64], offsets: NDArray[np.int64]) -> NDArray:
+    def gather(
+        self, code: str, starts: NDArray[np.int64], offsets: NDArray[np.int64]
+    ) -> NDArray[Any]:
         """Values of dtype ``code`` at ``starts[:, None] + offsets[None, :]`` -> (N, M)."""
-        return self.typed(code)[starts[:, None] + offsets[None, :]]
+        out: NDArray[Any] = self.typed(code)[starts[:, None] + offsets[None, :]]
+        return out
 
     def at(self, code: str, idx: NDArray[np.int64]) -> NDArray[np.int64]:
         """Integers of dtype ``code`` at byte offsets ``idx`` -> (N,) int64."""
@@ -419,14 +422,16 @@ def row_view(buf: NDArray[np.uint8], starts: NDArray[np.int64], length: int) -> 
     return view[starts]
 
 
-def _typed(buf: NDArray[np.uint8], code: str) -> NDArray:
+def _typed(buf: NDArray[np.uint8], code: str) -> NDArray[Any]:
     """Zero-copy view of dtype ``code`` at every byte offset of ``buf`` (unaligned, stride 1)."""
     dt = np.dtype(code)
     n = max(buf.size - dt.itemsize + 1, 0)
     return np.ndarray((n,), dtype=dt, buffer=buf, offset=0, strides=(1,))
 
 
-def _header_fields(buf: NDArray[np.uint8], off: NDArray[np.int64]) -> Callable[[str, int], NDArray]:
+def _header_fields(
+    buf: NDArray[np.uint8], off: NDArray[np.int64]
+) -> Callable[[str, int], NDArray[Any]]:
     """``field(code, k)``: the value of dtype ``code`` at byte ``off[i] + k`` of ``buf`` for
     every i -- a zero-copy strided view when the offsets are evenly spaced (a regular
     recording), else one gather. The caller checks ``off + k + itemsize <= buf.size``."""

@@ -251,7 +251,8 @@ class BatchResult:
     @property
     def met_tf(self) -> NDArray[np.bool_]:
         """(R,) bool: not diverged and |e1| < tol on both joints at every sample t >= t0 + tf."""
-        return ~self.diverged & np.all(self.max_e1_after_tf < self.tol, axis=1)
+        met: NDArray[np.bool_] = ~self.diverged & np.all(self.max_e1_after_tf < self.tol, axis=1)
+        return met
 
     #: Per-run array fields (concatenated by :func:`concat_results`).
     ARRAYS = (

@@ -185,7 +185,8 @@ def _interp_rows(t: NDArray[np.float64], y: NDArray[np.float64], x: float) -> ND
     """Linear interpolation of every column of ``y`` at time ``x`` (t[0] <= x <= t[-1])."""
     k = int(np.clip(np.searchsorted(t, x, side="right") - 1, 0, t.size - 2))
     w = (x - t[k]) / (t[k + 1] - t[k])
-    return y[k] + w * (y[k + 1] - y[k])
+    out: NDArray[np.float64] = y[k] + w * (y[k + 1] - y[k])
+    return out
 
 
 def _abs_linear_integral(
@@ -201,7 +202,7 @@ def _abs_linear_integral(
     dt = np.diff(tt)
     ay = np.abs(yy)
     total = ay[:-1] + ay[1:]
-    out = 0.5 * (dt @ total)  # trapezoid of |y| on every segment
+    out: NDArray[np.float64] = 0.5 * (dt @ total)  # trapezoid of |y| on every segment
     k, j = np.nonzero(yy[:-1] * yy[1:] < 0.0)  # segments crossing zero: split exactly
     if k.size:
         y0, y1, s = ay[k, j], ay[k + 1, j], total[k, j]
@@ -214,7 +215,8 @@ def _zoh_square_integral(
 ) -> NDArray[np.float64]:
     """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold)."""
     overlap = np.clip(np.minimum(t[1:], b) - np.maximum(t[:-1], a), 0.0, None)
-    return np.einsum("i,ij,ij->j", overlap, tau[:-1], tau[:-1])
+    out: NDArray[np.float64] = np.einsum("i,ij,ij->j", overlap, tau[:-1], tau[:-1])
+    return out
 
 
 # Per-column reductions: one strided 1-D reduction per joint. numpy's axis-0 reduction of a

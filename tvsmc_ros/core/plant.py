@@ -92,7 +92,8 @@ class Plant:
         self.q = np.zeros(n)
         self.dq = np.zeros(n)
         self.reset(q0 if q0 is not None else [0.0] * n, dq0 if dq0 is not None else [0.0] * n)
-        self._fast = type(model) is TwoLinkArm
+        # the nominal arm integrates in one compiled kernel (rk4_two_link)
+        self._arm = model if type(model) is TwoLinkArm else None
 
     def reset(self, q0: Sequence[float], dq0: Sequence[float]) -> None:
         """Set the state [rad, rad/s]."""
@@ -141,12 +142,12 @@ class Plant:
             raise ValueError(f"torque command must be {self.model.n_joints} finite values")
         applied = clip_array(tau, self.effort_limit)
         n_sub = duration_ns // self.step_ns
-        if self._fast:
+        if self._arm is not None:
             x = np.empty(4)
             x[:2] = self.q
             x[2:] = self.dq
             x = rk4_two_link(
-                self.model.packed,
+                self._arm.packed,
                 self.disturbance.effective_scale,
                 x,
                 t_ns,

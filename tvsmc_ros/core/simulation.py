@@ -137,7 +137,7 @@ def paper_scenario(**changes: Any) -> Scenario:
 
 def ideal_scenario(**changes: Any) -> Scenario:
     """Theorem 1 check: true plant = model, no disturbance, no actuator limit."""
-    base = {
+    base: dict[str, Any] = {
         "name": "ideal",
         "plant_factor": 1.0,
         "disturbance_scale": 0.0,
@@ -424,6 +424,8 @@ def _simulate_generic(scenario: Scenario, controller: Controller) -> SimResult:
 def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult:
     """:func:`simulate` through the compiled :func:`_fast_loop` (same numbers, ~20x faster)."""
     plant = scenario.make_plant()
+    arm = plant.model
+    assert isinstance(arm, TwoLinkArm)  # fast_path_applies
     N = scenario.n_steps
     h_ns = scenario.period_ns
     ref = np.empty((3, N, 2))
@@ -454,7 +456,7 @@ def _simulate_fast(scenario: Scenario, controller: RTVSMC | ATVSMC) -> SimResult
     assert c._prm is not None
     status, k_end, x = _fast_loop(
         c._prm,
-        plant.model.packed,
+        arm.packed,
         plant.disturbance.effective_scale,
         x0,
         h_ns,

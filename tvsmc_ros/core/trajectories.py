@@ -23,7 +23,10 @@ PROFILES = ("paper", "hold", "sinusoid", "point_to_point")
 class Reference(Protocol):
     """A twice-differentiable reference."""
 
-    n_joints: int
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        ...
 
     def sample(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(q_d, q̇_d, q̈_d) at time ``t`` [s]."""

@@ -9,9 +9,11 @@ conversions. All times are integer nanoseconds [ns] on the wire and inside the n
 
 from __future__ import annotations
 
+from typing import cast
+
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.clock import ClockType
+from rclpy.clock import ClockType, ROSClock
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time as RosTime
@@ -133,7 +135,8 @@ def own_sim_clock(node: Node) -> bool:
 
 def set_sim_time(node: Node, t_ns: int) -> None:
     """Set the sim-time clock of a node that owns it (:func:`own_sim_clock`) to ``t_ns`` [ns]."""
-    node.get_clock().set_ros_time_override(RosTime(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
+    clock = cast(ROSClock, node.get_clock())  # a Node's clock is always a ROSClock
+    clock.set_ros_time_override(RosTime(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
 
 
 def make_executor() -> rclpy.executors.Executor:

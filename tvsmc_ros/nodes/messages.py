@@ -44,7 +44,7 @@ def _permutation(got: Sequence[str], want: Sequence[str]) -> list[int]:
     return [list(got).index(name) for name in want]
 
 
-def _doubles(values: FloatArray | Sequence[float]) -> array:
+def _doubles(values: FloatArray | Sequence[float]) -> array[float]:
     """An ``array('d')``: the fastest value rclpy accepts for a float64 sequence field."""
     return array("d", np.asarray(values, dtype=np.float64).tobytes())
 

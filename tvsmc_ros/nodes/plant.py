@@ -254,8 +254,8 @@ class PlantNode(Node):
             self.plant.disturbance,
             step_ns=self.plant.step_ns,
             effort_limit=self.plant.effort_limit,
-            q0=self.plant.q,
-            dq0=self.plant.dq,
+            q0=self.plant.q.tolist(),
+            dq0=self.plant.dq.tolist(),
         )
         probe.advance(0, self.period_ns, np.zeros(self.n_joints))
 

@@ -117,7 +117,8 @@ def request_qos(publishers: Sequence[TopicEndpointInfo], depth: int) -> QoSProfi
 def message_class(type_name: str) -> type:
     """The Python message class of ``pkg/msg/Name``."""
     pkg, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    cls: type = getattr(importlib.import_module(f"{pkg}.msg"), name)
+    return cls
 
 
 def selected(topic: str, include: Sequence[str], exclude: Sequence[str]) -> bool:
@@ -165,7 +166,7 @@ class Recorder(Node):
             raise ConfigError("output", output, str(exc)) from exc
         self._subs: dict[str, Any] = {}
         self._skipped: set[str] = set()
-        self._clock = self.get_clock()
+        self._log_clock = self.get_clock()  # log times: the node clock (sim time with use_sim_time)
         self._closed = False
         # Wall-clock (steady) timers: with use_sim_time the node clock stands still until the
         # first /clock, and discovery must run before the plant publishes anything.
@@ -232,7 +233,7 @@ class Recorder(Node):
         """The raw-message callback of ``topic``; the first message is announced in the log
         ("first message on <topic>": the subscription is matched and data flows)."""
         write = self._writer.write
-        now = self._clock.now
+        now = self._log_clock.now
         waiting = [True]
 
         def announce() -> None:

@@ -172,8 +172,8 @@ def ranking(window_reports: Mapping[str, BagReport], what: str) -> Claim:
     lines, same = [], True
     base = 0 if what == "iae" else 2  # column of joint 1 in PAPER_TABLE1
     for j in range(2):
-        ours = sorted(names, key=lambda n, j=j: measured[n][j])
-        paper = sorted(names, key=lambda n, j=j: PAPER_TABLE1[n][base + j])
+        ours = sorted(names, key=lambda n: measured[n][j])  # noqa: B023 - sorted now
+        paper = sorted(names, key=lambda n: PAPER_TABLE1[n][base + j])  # noqa: B023
         same &= ours == paper
         lines.append(
             f"joint {j + 1}: measured {' < '.join(ours)} "

@@ -135,7 +135,7 @@ def iae_hist_figure(results: Mapping[str, BatchResult], title: str) -> Figure:
         for i, (mode, v) in enumerate(totals.items()):
             ax.hist(
                 v[np.isfinite(v)],
-                bins=bins,
+                bins=bins.tolist(),
                 histtype="step",
                 linewidth=1.5,
                 color=_COLOURS[i % len(_COLOURS)],

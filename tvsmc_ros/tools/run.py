@@ -24,7 +24,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -334,7 +334,7 @@ def _run_graph(
         raise RunError(f"nodes did not stop cleanly:\n{details}")
 
 
-def _teardown_warnings(graph: Any, codes: dict[str, int | None]) -> list[str]:
+def _teardown_warnings(graph: Any, codes: Mapping[str, int | None]) -> list[str]:
     """A warning per node that exited 0 but whose log holds the stack dump of a slow middleware
     teardown (:func:`tvsmc_ros.nodes.process.bound_middleware_teardown`)."""
     from tvsmc_ros.nodes.process import TEARDOWN_DUMP_S

@@ -9,7 +9,7 @@ Modes: ``rtvsmc``, ``atvsmc`` (the paper's laws), ``anftsmc`` (ref [24], eqs 78-
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from tvsmc_ros.core.config import ConfigError
@@ -20,7 +20,8 @@ from tvsmc_ros.core.controllers.ctpd import CTPD, CTPDConfig
 from tvsmc_ros.core.controllers.tvsmc import ATVSMC, RTVSMC, TVSMCConfig
 from tvsmc_ros.core.models import RobotModel
 
-CONTROLLERS: dict[str, tuple[type[Controller], type[Any]]] = {
+#: mode -> (controller class, called as ``cls(model, config)``; config class)
+CONTROLLERS: dict[str, tuple[Callable[[RobotModel, Any], Controller], type[Any]]] = {
     "rtvsmc": (RTVSMC, TVSMCConfig),
     "atvsmc": (ATVSMC, TVSMCConfig),
     "anftsmc": (ANFTSMC, ANFTSMCConfig),

@@ -168,10 +168,10 @@ def inverse_norm_spd(M: FloatArray, code: int) -> float:
         det = a * c - b * b
         if code == 0:
             lam_min = 0.5 * (a + c) - math.sqrt(0.25 * (a - c) * (a - c) + b * b)
-            return 1.0 / lam_min
-        return math.sqrt(a * a + 2.0 * b * b + c * c) / det
+            return 1.0 / lam_min  # type: ignore[no-any-return]  # (numpy scalars)
+        return math.sqrt(a * a + 2.0 * b * b + c * c) / det  # type: ignore[no-any-return]
     if code == 0:
-        return 1.0 / np.linalg.eigvalsh(M)[0]
+        return 1.0 / np.linalg.eigvalsh(M)[0]  # type: ignore[no-any-return]
     return math.sqrt(np.sum(np.linalg.inv(M) ** 2))
 
 
@@ -612,7 +612,8 @@ class _TVSMCBase(Controller):
         if self._prm is not None:  # the nominal 2-link arm: terms computed inside the kernel
             out = tvsmc_two_link_law(self._prm, *rest)
         else:
-            out = tvsmc_kernel(*self.model.terms(q, dq), *rest)
+            M0, h0 = self.model.terms(q, dq)
+            out = tvsmc_kernel(M0, h0, *rest)
         tau, cmd, s, z, gain, minv, qn, dqn2, s1 = out
         if self.adaptive:
             self._rate = adaptation_rate(self._lam, minv, s1, qn, dqn2)
