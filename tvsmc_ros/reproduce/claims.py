@@ -31,8 +31,14 @@ class Claim:
 
 
 def _fmt(values: tuple[float, ...] | list[float], unit: str = "", digits: int = 3) -> str:
-    parts = ["nan" if not math.isfinite(v) else f"{v:.{digits}g}" for v in values]
+    parts = [f"{v:.{digits}g}" for v in values]  # nan and inf print as such
     return "[" + ", ".join(parts) + "]" + (f" {unit}" if unit else "")
+
+
+def _worst(values: tuple[float, ...] | list[float]) -> float:
+    """The largest of ``values``, NaN if any is NaN (the builtin ``max`` skips a NaN that is
+    not first: ``max(0.0, nan)`` is 0.0, which would pass a NaN measurement as converged)."""
+    return float(np.max(np.asarray(values, dtype=np.float64)))
 
 
 def _window(r: BagReport, t_lo: float, t_hi: float) -> np.ndarray:
@@ -47,10 +53,10 @@ def prescribed_time(reports: Mapping[str, BagReport]) -> Claim:
     lines, ok_all, ok_at_tf = [], True, True
     for n in names:
         m = reports[n].metrics
-        at_tf = max(m.e1_at_tf)
-        after = max(m.max_e1_after_tf)
+        at_tf = _worst(m.e1_at_tf)
+        after = _worst(m.max_e1_after_tf)
         ok_at_tf &= at_tf < TOL
-        ok_all &= after < TOL
+        ok_all &= at_tf < TOL and after < TOL  # reached at tf, and stays
         lines.append(
             f"{n} (tf={m.tf:g} s): |e1(tf)| = {_fmt(m.e1_at_tf, 'rad')}, "
             f"max |e1| after tf = {_fmt(m.max_e1_after_tf, 'rad')}"
@@ -123,7 +129,7 @@ def torque_limit(reports: Mapping[str, BagReport]) -> Claim:
     lines, ok = [], True
     for n in names:
         m = reports[n].metrics
-        ok &= max(m.peak_tau) <= m.tau_max
+        ok &= _worst(m.peak_tau) <= m.tau_max
         lines.append(f"{n}: peak |tau| = {_fmt(m.peak_tau, 'N m')} (tau_max {m.tau_max:g})")
     return Claim(
         "torque_limit",
@@ -169,7 +175,8 @@ def ranking(window_reports: Mapping[str, BagReport], what: str) -> Claim:
     if len(names) < 3:
         return Claim(key, f"{what.upper()} ranking ATVSMC < ANFTSMC < AITSMC", "not run", "")
     measured = {n: getattr(window_reports[n].metrics, what) for n in names}
-    lines, same = [], True
+    finite = all(math.isfinite(v) for n in names for v in measured[n][:2])
+    lines, same = [], finite
     base = 0 if what == "iae" else 2  # column of joint 1 in PAPER_TABLE1
     for j in range(2):
         ours = sorted(names, key=lambda n: measured[n][j])  # noqa: B023 - sorted now
@@ -180,7 +187,9 @@ def ranking(window_reports: Mapping[str, BagReport], what: str) -> Claim:
             f"({', '.join(f'{n} {measured[n][j]:.3g}' for n in ours)}); "
             f"paper {' < '.join(paper)}"
         )
-    if what == "iae":
+    if not finite:
+        verdict, reason = "not reproduced", f"a measured {what.upper()} is not finite"
+    elif what == "iae":
         verdict = "reproduced" if same else "not reproduced"
         reason = "" if same else "the measured order differs from Table 1"
     else:
@@ -231,7 +240,7 @@ def gravity_form(reports: Mapping[str, BagReport]) -> Claim:
     lines, fails = [], False
     for n in names:
         m = reports[n].metrics
-        fails |= not max(m.max_e1_after_tf) < TOL
+        fails |= not _worst(m.max_e1_after_tf) < TOL
         lines.append(
             f"{n}: max |e1| after tf = {_fmt(m.max_e1_after_tf, 'rad')}, "
             f"saturated fraction {_fmt(m.saturated_fraction)}"
@@ -255,23 +264,28 @@ def adaptive_settles(reports: Mapping[str, BagReport]) -> Claim:
         )
     tm = r.series.t - r.series.t0
     last = tm >= tm[-1] - 1.0
-    rel = []
+    rel, rising = [], False
     for k in ("d0", "d1", "d2"):
         v = r.series.fields[k][:, 0]
         change = float(v[last][-1] - v[last][0])
-        rel.append(change / max(abs(float(v[-1])), 1e-12))
+        rising |= change > 0.0
+        rel.append(abs(change) / max(abs(float(v[-1])), 1e-12))  # a rise or a fall
     finals = [float(r.series.fields[k][-1, 0]) for k in ("d0", "d1", "d2")]
     ok = all(x < 0.01 for x in rel)
     return Claim(
         "adaptive_settles",
-        "the adaptive estimates d̂ converge to constants (fig 16; growth < 1 % over the "
+        "the adaptive estimates d̂ converge to constants (fig 16; change < 1 % over the "
         "last second)",
         "reproduced" if ok else "not reproduced",
-        f"final d̂ = {_fmt(finals)}, relative growth over the last 1 s = {_fmt(rel)}",
+        f"final d̂ = {_fmt(finals)}, relative change over the last 1 s = {_fmt(rel)}",
         ""
         if ok
-        else "the estimates still grow: |s| never reaches exactly zero when "
-        "sampled, so eqs 61-63 keep integrating",
+        else (
+            "the estimates still grow: |s| never reaches exactly zero when sampled, so eqs "
+            "61-63 keep integrating"
+            if rising
+            else "the estimates still change"
+        ),
     )
 
 
