@@ -190,8 +190,8 @@ def _signals(t: np.ndarray) -> dict[str, np.ndarray]:
 
 def generate(
     path: Path, minutes: float, reference_every: int, window: int, compression: str = "zstd"
-) -> dict[str, int]:
-    """Write the synthetic recording; returns message counts per topic."""
+) -> dict[int, int]:
+    """Write the synthetic recording; returns message counts per channel id (``TOPICS``)."""
     n_samples = int(round(minutes * 60_000))
     counts = dict.fromkeys(TOPICS, 0)
     comp = zstandard.ZstdCompressor(level=1, threads=-1) if compression == "zstd" else None
@@ -435,7 +435,13 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
     Peak RSS is reported for this process and, separately, for the largest worker process.
     """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tvsmc_ros.bag.columns import JOINT_STATE, MULTI_ARRAY, TRAJECTORY, read_columns
+    from tvsmc_ros.bag.columns import (
+        JOINT_STATE,
+        MULTI_ARRAY,
+        TRAJECTORY,
+        MultiArrayColumns,
+        read_columns,
+    )
     from tvsmc_ros.bag.memory import no_hugepage_advice
     from tvsmc_ros.bag.reader import open_bag
     from tvsmc_ros.core.metrics import compute_metrics
@@ -462,6 +468,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
         )
         t_read = time.perf_counter() - t_start
         diag = cols["/tvsmc/diagnostics"]
+        assert isinstance(diag, MultiArrayColumns)
         data = diag.data.reshape(-1, 3, N_JOINTS)
         t = diag.stamp_ns / 1e9
         m = compute_metrics(
@@ -585,7 +592,10 @@ def measure_mcap_ros2(path: Path, n: int) -> dict[str, float]:
     decoders = {}
     for sid, (_topic, t) in enumerate(sorted(set(TOPICS.values())), start=1):
         schema = Schema(id=sid, name=t, encoding="ros2msg", data=_ROS2MSG[t].encode())
-        decoders[t] = factory.decoder_for("cdr", schema)
+        decoder = factory.decoder_for("cdr", schema)
+        if decoder is None:
+            raise SystemExit(f"mcap_ros2 has no decoder for {t}")
+        decoders[t] = decoder
     sample = _sample_raw(path, n)
     t0, c0 = time.perf_counter(), time.process_time()
     for _topic, typ, data in sample:
@@ -603,7 +613,8 @@ def _child(mode: str, path: Path, n: int) -> dict[str, float]:
     )
     if res.returncode != 0:
         raise SystemExit(f"bench child {mode} failed: {res.stderr.strip().splitlines()[-1:]}")
-    return json.loads(res.stdout)
+    out: dict[str, float] = json.loads(res.stdout)
+    return out
 
 
 _MODES = ("ours_serial", "ours", "analyze", "rosbags", "mcap_ros2", "ceiling")

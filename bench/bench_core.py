@@ -12,6 +12,7 @@ Run: ``PYTHONPATH=. python bench/bench_core.py`` (``--quick``: 2 s runs scaled t
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -112,7 +113,8 @@ class BaselineRTVSMC:
             - (gain + self.eta) * sw
         )
         tau = M0 @ v + self.model.h(q, dq)
-        return self.tau_max * tau / (np.abs(tau) + self.tau_max)
+        out: np.ndarray = self.tau_max * tau / (np.abs(tau) + self.tau_max)
+        return out
 
 
 def baseline_reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -180,7 +182,7 @@ def _best_wall(fn: Callable[[], object], repeat: int) -> float:
 
 def child(duration: float) -> dict[str, Any]:
     """All measurements of one process (JIT setting taken from the environment)."""
-    from tvsmc_ros.core.controllers import build_controller
+    from tvsmc_ros.core.controllers import RTVSMC, build_controller
     from tvsmc_ros.core.controllers.tvsmc import tvsmc_two_link_step
     from tvsmc_ros.core.integrators import rk4_two_link
     from tvsmc_ros.core.jit import JIT_ENABLED
@@ -207,7 +209,8 @@ def child(duration: float) -> dict[str, Any]:
             c.step(k[0] * 1e-3, q, dq, qd, dqd, ddqd)
 
         out[f"step_us_{mode}"] = _per_call_us(step, n_calls)
-        if mode == "rtvsmc":
+        if isinstance(c, RTVSMC):
+            assert c._prm is not None  # the nominal 2-link arm
             args = (
                 c._prm,
                 q,
@@ -224,7 +227,9 @@ def child(duration: float) -> dict[str, Any]:
                 0.3,
                 0.0,
             )
-            out["kernel_call_us"] = _per_call_us(lambda a=args: tvsmc_two_link_step(*a), n_calls)
+            out["kernel_call_us"] = _per_call_us(
+                functools.partial(tvsmc_two_link_step, *args), n_calls
+            )
     base = BaselineRTVSMC()
     base.step(0.0, q, dq, qd, dqd, ddqd)
     out["step_us_baseline"] = _per_call_us(
@@ -270,7 +275,8 @@ def _spawn(jit: bool, duration: float) -> dict[str, Any]:
     )
     if res.returncode != 0:
         raise SystemExit(f"bench child failed:\n{res.stderr}")
-    return json.loads(res.stdout.splitlines()[-1])
+    result: dict[str, Any] = json.loads(res.stdout.splitlines()[-1])
+    return result
 
 
 def report(r: dict[str, Any], scale: float, label: str) -> None:

@@ -39,8 +39,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -102,16 +104,17 @@ def receive(
     reader is woken."""
     got = {t: Received([], [], []) for t in topics}
 
-    def callback(rec: Received):  # noqa: ANN202
-        def on_message(data: bytes, info: dict) -> None:
+    def callback(rec: Received) -> Callable[[bytes, dict[str, Any]], None]:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
             rec.arrival.append(time.monotonic())
             rec.source.append(info["source_timestamp"] / 1e9)
             rec.data.append(data)
 
         return on_message
 
+    # (rclpy's annotation of the callback omits the (message, message info) form it accepts)
     subs = [
-        node.create_subscription(cls, topic, callback(got[topic]), READER_QOS, raw=True)
+        node.create_subscription(cls, topic, callback(got[topic]), READER_QOS, raw=True)  # type: ignore[arg-type]
         for topic, cls in topics.items()
     ]
     executor = rclpy.executors.SingleThreadedExecutor()
@@ -129,8 +132,11 @@ def receive(
     out = {}
     for topic, rec in got.items():
         keep = [i for i, t in enumerate(rec.arrival) if start <= t < stop]
-        pick = [[seq[i] for i in keep] for seq in (rec.arrival, rec.source, rec.data)]
-        out[topic] = Received(*pick)
+        out[topic] = Received(
+            [rec.arrival[i] for i in keep],
+            [rec.source[i] for i in keep],
+            [rec.data[i] for i in keep],
+        )
     return out
 
 
@@ -215,7 +221,7 @@ def one_round(node: rclpy.node.Node, seconds: float, priority: int | None) -> di
     }
 
 
-def report(r: dict) -> tuple[float, float]:
+def report(r: dict[str, Any]) -> tuple[float, float]:
     """Print one round; (control rate error, p99 ratio) against the targets."""
     print(" publish instants (DDS source timestamps):")
     show("bare create_timer", r["bare"])

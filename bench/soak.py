@@ -63,7 +63,7 @@ def header_stamp(cdr: bytes) -> int:
     """Header stamp [ns] of a CDR message starting with std_msgs/Header (after the 4-byte
     encapsulation header: int32 sec, uint32 nanosec)."""
     sec, nsec = struct.unpack_from("<iI", cdr, 4)
-    return sec * 1_000_000_000 + nsec
+    return int(sec) * 1_000_000_000 + int(nsec)
 
 
 def percentiles(values: np.ndarray) -> dict[str, float]:
@@ -96,12 +96,15 @@ class Witness:
         self.node.create_subscription(
             JointState,
             "/joint_states",
-            lambda d: self.stamps.append(header_stamp(d)),
+            self._on_state,
             STREAM_QOS,
             raw=True,
         )
         self.trigger = Trigger
         self.start_client = self.node.create_client(Trigger, "/plant/start")
+
+    def _on_state(self, data: bytes) -> None:
+        self.stamps.append(header_stamp(data))
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds

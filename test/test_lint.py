@@ -1,5 +1,5 @@
 """ruff over the package, the tests and the benchmarks, with the repo's ruff.toml; mypy over the
-package, with the ``[mypy]`` section of setup.cfg (strict)."""
+package and the benchmarks, with the ``[mypy]`` section of setup.cfg (strict)."""
 
 from __future__ import annotations
 
@@ -94,8 +94,8 @@ def test_ruff_format_uses_the_repo_config() -> None:
 
 
 def test_mypy_is_clean() -> None:
-    """The package type-checks (``files``, strictness and the untyped third-party modules are
-    set in setup.cfg)."""
+    """The package and the benchmarks type-check (``files``, strictness and the untyped
+    third-party modules are set in setup.cfg)."""
     result = _mypy()
     assert result.returncode == 0, f"mypy failed:\n{result.stdout}{result.stderr}"
     assert "no issues found" in result.stdout, result.stdout
