@@ -9,43 +9,14 @@ suite end to end, where the measured values decide which branch is taken).
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
+from reproduce.reports import H, report
 
 from tvsmc_ros.reproduce import claims
 from tvsmc_ros.reproduce.suite import PAPER_TABLE1
-
-H = 1e-3  # sample period [s]
-
-
-def report(
-    *,
-    t: np.ndarray | None = None,
-    e1: np.ndarray | None = None,
-    fields: dict[str, np.ndarray] | None = None,
-    **metrics: Any,
-) -> Any:
-    """A report with ``metrics`` (defaults: converged, within the limit) and a series."""
-    m: dict[str, Any] = {
-        "tf": 1.0,
-        "tau_max": 50.0,
-        "e1_at_tf": (1e-5, 1e-5),
-        "max_e1_after_tf": (1e-4, 1e-4),
-        "peak_tau": (40.0, 10.0),
-        "chattering_index": (100.0, 100.0),
-        "saturated_fraction": (0.0, 0.0),
-        "iae": (0.3, 0.3),
-        "isv": (10.0, 10.0),
-    }
-    m.update(metrics)
-    t = np.arange(0.0, 3.0 + H / 2, H) if t is None else t
-    e1 = np.zeros((t.size, 2)) if e1 is None else e1
-    series = SimpleNamespace(t=t, t0=0.0, e1=e1, fields=dict(fields or {}))
-    return SimpleNamespace(metrics=SimpleNamespace(**m), series=series)
-
 
 # -- prescribed time ------------------------------------------------------------------------------
 

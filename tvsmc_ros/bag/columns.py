@@ -951,17 +951,20 @@ def _take_points(values: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[
     return np.take(values.reshape(-1, values.shape[-1]), idx, axis=0)
 
 
+_WindowRows = tuple[
+    NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]
+]
+"""Windows awaiting their trim: header stamps, log times, point stamps (W, m) and the points'
+positions, velocities and accelerations (W, m, n)."""
+
+
 class _TrajectorySink:
     """Collects windows as (header stamp, point stamps, p, v, a); trims on finish per batch."""
 
     def __init__(self, topic: str) -> None:
         self.topic = topic
         self.names: tuple[str, ...] | None = None
-        self.pending: list[
-            tuple[
-                NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]
-            ]
-        ] = []
+        self.pending: list[_WindowRows] = []
         self.kept = _Rows()
         self.windows: list[NDArray[np.int64]] = []
 

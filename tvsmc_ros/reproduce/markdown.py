@@ -20,6 +20,12 @@ def _pair(values: tuple[float, ...]) -> str:
     return " / ".join(_f(v) for v in values)
 
 
+def _cell(text: str) -> str:
+    """``text`` as one Markdown table cell: its pipes escaped (the claims' evidence reads
+    ``|e1(tf)|``, which would otherwise split the cell), line breaks as spaces."""
+    return " ".join(text.replace("|", "\\|").split())
+
+
 def _rel(path: Path, root: Path) -> str:
     return os.path.relpath(path, root)
 
@@ -50,7 +56,10 @@ def render(
     ]
     lines += ["## Claims", "", "| claim | verdict | measured | why |", "|---|---|---|---|"]
     for c in claims:
-        lines.append(f"| {c.claim} | **{c.verdict}** | {c.evidence or '–'} | {c.reason or '–'} |")
+        lines.append(
+            f"| {_cell(c.claim)} | **{c.verdict}** | {_cell(c.evidence or '–')} | "
+            f"{_cell(c.reason or '–')} |"
+        )
     lines += [
         "",
         "## Table 1: IAE and ISV over [t0, t0 + tf] (tf = 1 s)",
@@ -77,7 +86,7 @@ def render(
         "## Runs (whole run)",
         "",
         "| run | figures | controller | tf [s] | IAE [rad s] | ISV [N² m² s] | "
-        "t(|e1|<1e-2) [s] | t(|e1|<1e-3) [s] | \\|e1(tf)\\| [rad] | max \\|e1\\| after tf "
+        "t(\\|e1\\|<1e-2) [s] | t(\\|e1\\|<1e-3) [s] | \\|e1(tf)\\| [rad] | max \\|e1\\| after tf "
         "[rad] | peak \\|τ\\| [N m] | saturated | chattering [N m/s] |",
         "|" + "---|" * 13,
     ]
@@ -85,7 +94,7 @@ def render(
         if e.name not in reports:
             lines.append(
                 f"| {e.name} | {e.figures} | {e.controller} | – | FAILED: "
-                f"{failures.get(e.name, 'not run')} |" + " – |" * 8
+                f"{_cell(failures.get(e.name, 'not run'))} |" + " – |" * 8
             )
             continue
         m = reports[e.name].metrics
