@@ -14,31 +14,29 @@ REPO = Path(__file__).resolve().parents[1]
 LINTED = ("tvsmc_ros", "test", "bench")
 
 
-def _ruff(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
-    if importlib.util.find_spec("ruff") is None:
-        pytest.fail("ruff is not installed in this Python: pip install -e '.[test]'")
+def _tool(
+    module: str, *args: str, stdin: str | None = None, timeout: float = 120.0
+) -> subprocess.CompletedProcess[str]:
+    """``python -m <module> args`` in the repo (fails, never skips, when it is missing)."""
+    if importlib.util.find_spec(module) is None:
+        pytest.fail(f"{module} is not installed in this Python: pip install -e '.[test]'")
     return subprocess.run(
-        [sys.executable, "-m", "ruff", *args],
+        [sys.executable, "-m", module, *args],
         cwd=REPO,
         input=stdin,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=timeout,
         check=False,
     )
+
+
+def _ruff(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+    return _tool("ruff", *args, stdin=stdin)
 
 
 def _mypy(*args: str) -> subprocess.CompletedProcess[str]:
-    if importlib.util.find_spec("mypy") is None:
-        pytest.fail("mypy is not installed in this Python: pip install -e '.[test]'")
-    return subprocess.run(
-        [sys.executable, "-m", "mypy", *args],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    return _tool("mypy", *args, timeout=300.0)
 
 
 def test_ruff_is_clean() -> None:
