@@ -83,6 +83,35 @@ def test_reconfigure_takes_new_gains_and_can_rearm(mode) -> None:
     assert np.abs(out.tau_cmd).max() <= 10.0
 
 
+def _closed_loop(ctl: Controller, steps: int = 300) -> list[np.ndarray]:
+    """Every output array of ``steps`` control periods of ``ctl`` on the paper scenario's
+    plant (1 ms, from q(0) = [1, 1.5], q̇(0) = [0, -2]; the plant is made afresh each time)."""
+    scn = paper_scenario()
+    plant = scn.make_plant()
+    out: list[np.ndarray] = []
+    for k in range(steps):
+        t = k * 1e-3
+        qd, dqd, ddqd = scn.reference.sample(t)
+        o = ctl.step(t, plant.q.copy(), plant.dq.copy(), qd, dqd, ddqd)
+        out += [o.tau_cmd, o.tau_unsat, o.s, o.z, np.array(sorted(o.scalars.items()))[:, 1]]
+        plant.advance(k * 1_000_000, 1_000_000, o.tau_cmd)
+    return out
+
+
+@pytest.mark.parametrize("mode", sorted(CONTROLLERS))
+def test_reset_gives_back_a_fresh_controller(mode) -> None:
+    # What the controller node does when the plant restarts (stamp back to 0): after reset()
+    # the law must not remember the manoeuvre, its integrals or its adaptive estimates.
+    fresh = _closed_loop(build_controller(mode, TwoLinkArm.nominal()))
+    used = build_controller(mode, TwoLinkArm.nominal())
+    _closed_loop(used, steps=500)
+    used.reset()
+    again = _closed_loop(used)
+    assert len(again) == len(fresh)
+    for a, b in zip(again, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 _SNIPPET = """
 import json, sys
 from tvsmc_ros.core.jit import JIT_ENABLED
