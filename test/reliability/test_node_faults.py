@@ -375,23 +375,29 @@ def lockstep_forever(rclpy_ctx, ros_env, tmp_path_factory) -> Iterator[Run]:
 
 
 def sigkill_quiescent(run: Run, proc: subprocess.Popen[Any]) -> int:
-    """SIGKILL ``proc`` while the lockstep graph is still: the plant, the only source of new
-    work in lockstep, is stopped (SIGSTOP) for 0.2 s first and resumed after the kill.
+    """SIGKILL ``proc`` while the lockstep graph is still: every other node of the graph is
+    stopped (SIGSTOP) for 0.2 s first and resumed after the kill.
 
     A process killed in the middle of a Fast DDS shared-memory push can leave the receiving
     port's lock held, and every other writer to that port then fails to deliver to it
     (RELIABILITY.md D26: the probe received nothing from the plant for 10 s after the
-    controller's SIGKILL). A still graph has no push in flight, so the kill tests what it is
+    controller's SIGKILL). The plant is the only source of new samples in lockstep, but the
+    victim's readers also answer the other nodes' writers (acknowledgements of their
+    heartbeats), the trajectory node's among them: session 15 saw a recorder started after the
+    killed one get every topic but /reference (D24 again). With every node stopped, what is
+    left in flight is the middleware's own periodic traffic, so the kill tests what it is
     meant to test, the nodes' answer to a peer that vanishes.
     """
-    plant = run.procs["plant"]
-    plant.send_signal(signal.SIGSTOP)
+    others = [p for p in run.procs.values() if p is not proc and p.poll() is None]
+    for p in others:
+        p.send_signal(signal.SIGSTOP)
     try:
-        run.inj.spin_for(0.2)  # the last answer and the probe's own traffic drain
+        run.inj.spin_for(0.2)  # the last answers and the probe's own traffic drain
         proc.send_signal(signal.SIGKILL)
         return proc.wait(timeout=10)
     finally:
-        plant.send_signal(signal.SIGCONT)
+        for p in others:
+            p.send_signal(signal.SIGCONT)
 
 
 class TestLockstep:
@@ -427,57 +433,8 @@ class TestLockstep:
         t_first, first = run.diags_after(t_kill - 1)[0]
         assert first["t_manoeuvre"][0] == pytest.approx((t_first - t_kill) / 1e9, abs=1e-9)
 
-    @pytest.mark.parametrize(
-        "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["SIGINT", "SIGTERM", "SIGKILL"]
-    )
-    def test_recorder_interrupted_mid_run(
-        self, lockstep_forever: Run, tmp_path: Path, sig: int
-    ) -> None:
-        import yaml
-
-        run = lockstep_forever
-        tag = f"_{signal.Signals(sig).name}"
-        bag = tmp_path / "bag"
-        rec = start_node(
-            "recorder", run.params, run.env, run.logs, extra=["-p", f"output:={bag}"], tag=tag
-        )
-        try:
-            t_live = _recording_live(run, tag)
-            n0 = len(run.inj.seen.states)
-            assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
-            t_sig = run.latest_state()
-            if sig == signal.SIGKILL:
-                code = sigkill_quiescent(run, rec)
-            else:
-                code = stop_proc(rec, sig, timeout=20)
-        finally:
-            if rec.poll() is None:
-                rec.kill()
-        if sig == signal.SIGKILL:
-            assert code == -signal.SIGKILL
-            assert not (bag / "metadata.yaml").exists()
-            expected = _complete_chunk_messages(next(bag.glob("*.mcap")))
-            res = tvsmc(["recover", str(bag), "--out", str(tmp_path / "fixed")], run.env, 60)
-            assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
-            counts, stamps, answered, _windows = _stamps(tmp_path / "fixed")
-            assert sum(counts.values()) == expected, (counts, expected)
-        else:
-            assert code == 0, run.log(f"recorder{tag}")
-            counts, stamps, answered, _windows = _stamps(bag)
-            doc = yaml.safe_load((bag / "metadata.yaml").read_text())
-            assert doc["rosbag2_bagfile_information"]["message_count"] == sum(counts.values())
-            assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
-        # lockstep re-sends may repeat a stamp; gaps are losses
-        unique = sorted({t for t in stamps if t >= t_live})
-        assert len(unique) > 500
-        assert unique == list(range(unique[0], unique[-1] + H_NS, H_NS)), "a gap in the states"
-        assert unique[0] <= t_live + 100 * H_NS, "live states missing after the match"
-        # every live state recorded while both subscriptions were matched has its command
-        cmds = {t for t in answered if t >= t_live}
-        window = [t for t in unique if min(cmds) <= t <= max(cmds)]
-        assert len(window) > 300 and all(t in cmds for t in window), "lost commands"
-        assert counts["/reference"] >= 1
-
+    # (This test runs before the recorder's SIGKILL, the class's last: a kill can still
+    # leave a port deaf, D26, and nothing after it in the class needs the graph.)
     def test_a_stalled_recorder_keeps_every_reference_window(
         self, lockstep_forever: Run, tmp_path: Path
     ) -> None:
@@ -542,3 +499,54 @@ class TestLockstep:
         # stopped reader is repaired from the writer's 1000-sample history only if the repair
         # comes before its eviction, as for a late joiner, D19. Seen once in CI: 92 states.)
         assert max(stamps) >= t_sig - 100 * H_NS, "the live states after the stall are lost"
+
+    @pytest.mark.parametrize(
+        "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["SIGINT", "SIGTERM", "SIGKILL"]
+    )
+    def test_recorder_interrupted_mid_run(
+        self, lockstep_forever: Run, tmp_path: Path, sig: int
+    ) -> None:
+        import yaml
+
+        run = lockstep_forever
+        tag = f"_{signal.Signals(sig).name}"
+        bag = tmp_path / "bag"
+        rec = start_node(
+            "recorder", run.params, run.env, run.logs, extra=["-p", f"output:={bag}"], tag=tag
+        )
+        try:
+            t_live = _recording_live(run, tag)
+            n0 = len(run.inj.seen.states)
+            assert run.inj.spin_until(lambda: len(run.inj.seen.states) > n0 + 1500, 60.0)
+            t_sig = run.latest_state()
+            if sig == signal.SIGKILL:
+                code = sigkill_quiescent(run, rec)
+            else:
+                code = stop_proc(rec, sig, timeout=20)
+        finally:
+            if rec.poll() is None:
+                rec.kill()
+        if sig == signal.SIGKILL:
+            assert code == -signal.SIGKILL
+            assert not (bag / "metadata.yaml").exists()
+            expected = _complete_chunk_messages(next(bag.glob("*.mcap")))
+            res = tvsmc(["recover", str(bag), "--out", str(tmp_path / "fixed")], run.env, 60)
+            assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+            counts, stamps, answered, _windows = _stamps(tmp_path / "fixed")
+            assert sum(counts.values()) == expected, (counts, expected)
+        else:
+            assert code == 0, run.log(f"recorder{tag}")
+            counts, stamps, answered, _windows = _stamps(bag)
+            doc = yaml.safe_load((bag / "metadata.yaml").read_text())
+            assert doc["rosbag2_bagfile_information"]["message_count"] == sum(counts.values())
+            assert stamps[-1] >= t_sig - 100 * H_NS, "the last samples before the signal are lost"
+        # lockstep re-sends may repeat a stamp; gaps are losses
+        unique = sorted({t for t in stamps if t >= t_live})
+        assert len(unique) > 500
+        assert unique == list(range(unique[0], unique[-1] + H_NS, H_NS)), "a gap in the states"
+        assert unique[0] <= t_live + 100 * H_NS, "live states missing after the match"
+        # every live state recorded while both subscriptions were matched has its command
+        cmds = {t for t in answered if t >= t_live}
+        window = [t for t in unique if min(cmds) <= t <= max(cmds)]
+        assert len(window) > 300 and all(t in cmds for t in window), "lost commands"
+        assert counts["/reference"] >= 1
