@@ -67,6 +67,7 @@ def test_helpers_accept_and_convert() -> None:
     assert cfgmod.in_open_interval("x", 0.5, 0.0, 1.0) == 0.5
     assert cfgmod.in_half_open("x", 1.0, 0.0, 1.0) == 1.0
     assert cfgmod.one_of("x", "a", ("a", "b")) == "a"
+    assert cfgmod.integer_in("x", 0, 0, 19) == 0 and cfgmod.integer_in("x", 19, 0, 19) == 19
     assert cfgmod.vector("x", 2) == (2.0,)
     assert cfgmod.vector("x", [1, 2], length=2) == (1.0, 2.0)
     assert cfgmod.ros_names("n", ("joint1", "ellbogen_gelenk_ü")) == ["joint1", "ellbogen_gelenk_ü"]
@@ -80,6 +81,10 @@ def test_helpers_accept_and_convert() -> None:
         (lambda: cfgmod.in_open_interval("x", 1.0, 0.0, 1.0), "x", "open interval (0, 1)"),
         (lambda: cfgmod.in_half_open("x", 0.0, 0.0, 1.0), "x", "(0, 1]"),
         (lambda: cfgmod.one_of("x", "c", ("a", "b")), "x", "one of a, b"),
+        (lambda: cfgmod.integer_in("x", 20, 0, 19), "x", "an integer in 0..19"),
+        (lambda: cfgmod.integer_in("x", -1, 0, 19), "x", "an integer in 0..19"),
+        (lambda: cfgmod.integer_in("x", 5.0, 0, 19), "x", "an integer in 0..19"),
+        (lambda: cfgmod.integer_in("x", True, 0, 19), "x", "an integer in 0..19"),
         (lambda: cfgmod.one_of("x", 1, ("a", "b")), "x", "one of a, b"),
         (lambda: cfgmod.vector("x", "12"), "x", "list of numbers"),
         (lambda: cfgmod.vector("x", []), "x", "not be empty"),

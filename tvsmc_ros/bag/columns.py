@@ -941,7 +941,8 @@ class TrajectoryColumns:
 def _filled(shape: tuple[tuple[int, ...], ...], n: int) -> tuple[bool, bool, bool]:
     """Whether every point of a window of this ``shape`` has ``n`` positions, velocities,
     accelerations (cached: a 200-point window's test costs 15 µs, and a layout repeats)."""
-    return tuple(all(counts[k] == n for counts in shape) for k in range(3))  # type: ignore[return-value]
+    p, v, a = (all(counts[k] == n for counts in shape) for k in range(3))
+    return p, v, a
 
 
 def _take_points(values: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.float64]:

@@ -65,6 +65,13 @@ def non_negative(field: str, value: float) -> float:
     return v
 
 
+def integer_in(field: str, value: object, lo: int, hi: int) -> int:
+    """An integer in ``lo..hi`` (bool refused)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ConfigError(field, value, f"must be an integer in {lo}..{hi}")
+    return value
+
+
 def in_open_interval(field: str, value: float, lo: float, hi: float) -> float:
     """A finite value in (lo, hi)."""
     v = finite(field, value)

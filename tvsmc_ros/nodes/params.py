@@ -23,7 +23,7 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from tvsmc_ros.core.config import ConfigError, one_of
+from tvsmc_ros.core.config import ConfigError, integer_in, one_of
 from tvsmc_ros.core.controllers import CONTROLLERS, TVSMCConfig
 
 #: Controller modes the node accepts -> their config dataclass (the core registry, so a mode
@@ -191,9 +191,7 @@ def declare_realtime_priority(
         "included, 1-99 (0: normal scheduling; refused without CAP_SYS_NICE or an rtprio "
         "limit, with a warning)",
     )
-    if not isinstance(priority, int) or not 0 <= priority <= 99:
-        raise ConfigError("realtime_priority", priority, "must be an integer in 0..99")
-    return priority
+    return integer_in("realtime_priority", priority, 0, 99)
 
 
 #: The nodes' ``time_mode`` values (ARCHITECTURE.md, "Time modes").

@@ -38,7 +38,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from tvsmc_ros.core.config import ConfigError, one_of, positive, ros_names
+from tvsmc_ros.core.config import ConfigError, integer_in, one_of, positive, ros_names
 from tvsmc_ros.core.timebase import to_ns
 from tvsmc_ros.core.trajectories import PROFILES, make_reference
 from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_PUB_QOS, time_to_ns
@@ -114,15 +114,18 @@ class TrajectoryNode(Node):
         self.published = 0
         self._pub = self.create_publisher(JointTrajectory, "/reference", REFERENCE_PUB_QOS)
         self.window_k0 = 0
-        nice = declare(
-            self,
+        nice = integer_in(
             "lockstep_nice",
-            LOCKSTEP_NICE_DEFAULT,
-            "lockstep: niceness added to every thread of this process, 0-19 (its windows go "
-            "out 100 steps ahead of need: off the loop's critical path); 0 leaves it",
+            declare(
+                self,
+                "lockstep_nice",
+                LOCKSTEP_NICE_DEFAULT,
+                "lockstep: niceness added to every thread of this process, 0-19 (its windows "
+                "go out 100 steps ahead of need: off the loop's critical path); 0 leaves it",
+            ),
+            0,
+            19,
         )
-        if not isinstance(nice, int) or isinstance(nice, bool) or not 0 <= nice <= 19:
-            raise ConfigError("lockstep_nice", nice, "must be an integer in 0..19")
         if self.time_mode == "lockstep":
             if nice:
                 failed, threads = process_nice(nice)
