@@ -5,6 +5,8 @@ Everything here talks to the real node processes over DDS; nothing is mocked.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -198,6 +200,16 @@ def start_graph(
     """Write a params file with ``overrides`` under ``tmp`` and start the node processes."""
     params = write_params(tmp / "params.yaml", overrides)
     return Graph(params, env=env, nodes=nodes, log_dir=tmp / "logs").start()
+
+
+def per_thread(pid: int, read: Callable[[int], Any]) -> list[Any]:
+    """``read(tid)`` for every thread of process ``pid`` (``/proc/<pid>/task``), skipping a
+    thread that ends meanwhile."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(ProcessLookupError):
+            out.append(read(int(tid)))
+    return out
 
 
 def logs(graph: Graph) -> str:

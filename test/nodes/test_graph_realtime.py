@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
 import signal
@@ -17,7 +16,7 @@ from tvsmc_ros.graph import Graph, realtime_overrides
 from tvsmc_ros.nodes.loop_diagnostics import STATUS_NAME, Status, decode_diagnostic_array
 from tvsmc_ros.nodes.params import REALTIME_PRIORITY_DEFAULT
 
-from .ros_probe import Probe, logs, start_graph
+from .ros_probe import Probe, logs, per_thread, start_graph
 
 AFTER_TF = 600  # tracking samples past tf to receive before the reference is taken away
 HELD_AFTER_TF = 150  # safe-hold samples past the hold's own tf to receive
@@ -34,11 +33,7 @@ def _trip(g: Graph) -> str | None:
 
 def _policies(pid: int) -> set[int]:
     """The scheduling policies of the threads of process ``pid`` (skipping ending ones)."""
-    out = set()
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        with contextlib.suppress(ProcessLookupError):
-            out.add(os.sched_getscheduler(int(tid)))
-    return out
+    return set(per_thread(pid, os.sched_getscheduler))
 
 
 _PRIORITY = re.compile(

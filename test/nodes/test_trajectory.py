@@ -10,7 +10,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tvsmc_ros.core.trajectories import make_reference
 from tvsmc_ros.nodes.common import CLOCK_QOS, REFERENCE_QOS, ns_to_time, time_to_ns
 
-from .ros_probe import Probe, logs, start_graph
+from .ros_probe import Probe, logs, per_thread, start_graph
 
 H_NS = 1_000_000
 
@@ -97,14 +97,10 @@ def test_unknown_profile_is_refused(rclpy_context, ros_env, tmp_path):
 
 
 def _thread_niceness(pid: int) -> list[int]:
-    """Niceness of every thread of process ``pid`` (/proc/<pid>/task/<tid>/stat field 19)."""
-    from pathlib import Path
+    """Niceness of every thread of process ``pid`` (Linux: niceness is per thread)."""
+    import os
 
-    out = []
-    for stat in Path(f"/proc/{pid}/task").glob("*/stat"):
-        fields = stat.read_text().rsplit(")", 1)[1].split()
-        out.append(int(fields[16]))  # field 19 of the whole line: after pid, (comm), state...
-    return out
+    return per_thread(pid, lambda tid: os.getpriority(os.PRIO_PROCESS, tid))
 
 
 @pytest.mark.parametrize("nice", [10, 0])
