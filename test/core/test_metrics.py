@@ -153,3 +153,40 @@ def test_integrals_are_additive_over_windows(values: list[float], split: float) 
     trap_abs = float(np.sum(0.5 * (np.abs(e[1:]) + np.abs(e[:-1])) * 0.1))
     trap = abs(float(np.sum(0.5 * (e[1:] + e[:-1]) * 0.1)))
     assert trap - 1e-12 <= whole.iae[0] <= trap_abs + 1e-12
+
+
+@pytest.mark.parametrize(
+    ("t", "x"),
+    [
+        (np.arange(10) * 0.1, 0.45),  # a tie between two samples: the first, as argmin
+        (np.arange(10) * 0.1, 0.3),
+        (np.arange(10) * 0.1, 0.0),
+        (np.arange(10) * 0.1, 0.9),
+        (1e9 + np.arange(50) * 2.0**-23, 1e9 + 7.3 * 2.0**-23),  # spacing of a few ulps
+        (np.nextafter(1.0, 2.0, dtype=float) ** np.arange(30), 1.0),
+    ],
+)
+def test_error_at_tf_is_at_argmins_sample(t: np.ndarray, x: float) -> None:
+    """e1(tf) is taken at the first sample of least |t - (t0 + tf)|, np.argmin's choice,
+    which the metrics find from a searchsorted neighbourhood."""
+    e = np.arange(t.size, dtype=float)[:, None] + 1.0
+    t0 = float(t[0]) - 1.0
+    tf = x - t0
+    m = _m(t, e, np.zeros_like(e), t0=t0, tf=tf)
+    assert m.e1_at_tf == (float(e[int(np.argmin(np.abs(t - (t0 + tf)))), 0]),)
+
+
+def test_strided_and_contiguous_inputs_give_the_same_metrics() -> None:
+    """The bag analysis passes strided views of its columns (rows of a [field x joint]
+    array); the per-joint passes copy each column, so the layout changes no value."""
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.random(500) + 1e-3)
+    block = rng.normal(size=(500, 3, 2))
+    block[rng.random((500, 3, 2)) < 0.1] = 0.0
+    block[:, 2] = block[:, 2] > 0.5
+    kw = {"tf": 3.0, "t0": float(t[10]), "window": (float(t[5]) + 1e-3, float(t[-3]) - 1e-3)}
+    views = _m(t, block[:, 0], block[:, 1], saturated=block[:, 2], **kw)
+    copies = _m(
+        t, block[:, 0].copy(), np.asfortranarray(block[:, 1]), saturated=block[:, 2].copy(), **kw
+    )
+    assert views == copies

@@ -197,9 +197,10 @@ def _analyze_bag(
     sat = s.fields.get("saturated")
 
     def usable(a: NDArray[np.float64]) -> NDArray[np.float64]:
-        # The rows with finite e1 and torque, C-ordered as a boolean selection returns them
-        # (and so summed in the same order); no selection when every row is usable.
-        return np.ascontiguousarray(a) if n_ok == ok.size else a[ok]
+        # The rows with finite e1 and torque; no selection (and no copy) when every row is
+        # usable: compute_metrics sums each joint's column on its own, so the memory order
+        # of its inputs changes no value.
+        return a if n_ok == ok.size else a[ok]
 
     m = compute_metrics(
         usable(s.t),

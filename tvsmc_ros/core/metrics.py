@@ -151,9 +151,12 @@ def _check_time(t: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(t, dtype=np.float64)
     if arr.ndim != 1 or arr.size < 2:
         raise MetricsError(f"t must be a 1-D array of at least 2 samples, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise MetricsError("t must be finite (no NaN or inf)")
-    if not np.all(np.diff(arr) > 0.0):
+    # One pass: a NaN fails every comparison, so a strictly increasing t holds none, and its
+    # only possible infinities are its ends.
+    increasing = bool(np.all(arr[1:] > arr[:-1]))
+    if not (increasing and math.isfinite(arr[0]) and math.isfinite(arr[-1])):
+        if not np.all(np.isfinite(arr)):
+            raise MetricsError("t must be finite (no NaN or inf)")
         raise MetricsError("t must be strictly increasing")
     return arr
 
@@ -192,58 +195,75 @@ def _interp_rows(t: NDArray[np.float64], y: NDArray[np.float64], x: float) -> ND
 def _abs_linear_integral(
     t: NDArray[np.float64], y: NDArray[np.float64], a: float, b: float
 ) -> NDArray[np.float64]:
-    """Exact ∫_a^b |y| dt of the linear interpolant of the columns of ``y``."""
+    """Exact ∫_a^b |y| dt of the linear interpolant of the columns of ``y``.
+
+    One contiguous 1-D pass per column (a strided (N, n) view costs several times more). Sums
+    are numpy's pairwise sums, never BLAS (``np.dot``, ``@``): OpenBLAS picks its kernel by
+    CPU (and ``OPENBLAS_CORETYPE``), and two processes on one machine gave sums differing in
+    the last bit; numpy's sum depends on the values and their order only.
+    """
     if a == t[0] and b == t[-1]:
-        tt, yy = t, y
+        tt, cols = t, [np.ascontiguousarray(y[:, j]) for j in range(y.shape[1])]
     else:
         inner = slice(int(np.searchsorted(t, a, "right")), int(np.searchsorted(t, b, "left")))
+        ya, yb = _interp_rows(t, y, a), _interp_rows(t, y, b)
         tt = np.concatenate(([a], t[inner], [b]))
-        yy = np.vstack((_interp_rows(t, y, a), y[inner], _interp_rows(t, y, b)))
+        cols = [np.concatenate(([ya[j]], y[inner, j], [yb[j]])) for j in range(y.shape[1])]
     dt = np.diff(tt)
-    ay = np.abs(yy)
-    total = ay[:-1] + ay[1:]
-    out: NDArray[np.float64] = 0.5 * (dt @ total)  # trapezoid of |y| on every segment
-    k, j = np.nonzero(yy[:-1] * yy[1:] < 0.0)  # segments crossing zero: split exactly
-    if k.size:
-        y0, y1, s = ay[k, j], ay[k + 1, j], total[k, j]
-        np.add.at(out, j, dt[k] * ((y0 * y0 + y1 * y1) / (2.0 * s) - 0.5 * s))
+    out = np.empty(len(cols))
+    for j, yy in enumerate(cols):
+        ay = np.abs(yy)
+        total = ay[:-1] + ay[1:]
+        out[j] = 0.5 * np.sum(dt * total)  # trapezoid of |y| on every segment (see above)
+        # Segments crossing zero, split exactly; on them both ends are non-zero, so s > 0.
+        (k,) = np.nonzero(yy[:-1] * yy[1:] < 0.0)
+        if k.size:
+            y0, y1, s = ay[k], ay[k + 1], total[k]
+            out[j] += np.sum(dt[k] * ((y0 * y0 + y1 * y1) / (2.0 * s) - 0.5 * s))
     return out
 
 
 def _zoh_square_integral(
     t: NDArray[np.float64], tau: NDArray[np.float64], a: float, b: float
 ) -> NDArray[np.float64]:
-    """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold)."""
+    """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold), one 1-D pass per column
+    (so the memory order of ``tau`` changes no bit of the sum)."""
     overlap = np.clip(np.minimum(t[1:], b) - np.maximum(t[:-1], a), 0.0, None)
-    out: NDArray[np.float64] = np.einsum("i,ij,ij->j", overlap, tau[:-1], tau[:-1])
+    out = np.empty(tau.shape[1])
+    for j in range(tau.shape[1]):
+        held = np.ascontiguousarray(tau[:-1, j])
+        out[j] = np.sum(overlap * held * held)  # not np.dot: see _abs_linear_integral
     return out
 
 
-# Per-column reductions: one strided 1-D reduction per joint. numpy's axis-0 reduction of a
-# C-ordered (N, 2) array runs about 8x slower on a long record (3.6 M samples: 147 vs 19 ms);
-# max, min and counts are exact, so the values are the same either way.
-def _column_max(a: NDArray[np.float64]) -> Floats:
-    """Maximum of every column of (N, n) ``a``, N >= 1 (NaN if the column holds one)."""
-    return tuple(float(a[:, j].max()) for j in range(a.shape[1]))
+# Per-column reductions: one contiguous 1-D pass per joint. numpy's axis-0 reduction of a
+# C-ordered (N, 2) array runs about 8x slower on a long record (3.6 M samples: 147 vs 19 ms),
+# and so does every elementwise operation on a strided column; max, min and counts are exact,
+# so the values are the same either way.
+def _nearest(t: NDArray[np.float64], x: float) -> int:
+    """First index of the minimum of ``|t - x|`` (``np.argmin``'s choice), t increasing.
+
+    ``|t - x|`` falls then rises along an increasing ``t`` (also as rounded), so its
+    minimisers are one run beside ``searchsorted``; a few samples around it are searched, and
+    the whole array only when the run reaches the left edge of those.
+    """
+    k = int(np.searchsorted(t, x))
+    lo = max(k - 4, 0)
+    r = lo + int(np.argmin(np.abs(t[lo : k + 4] - x)))
+    if r == lo and lo > 0:
+        r = int(np.argmin(np.abs(t - x)))
+    return r
 
 
-def _column_peak(a: NDArray[np.float64]) -> Floats:
-    """max |a| of every column of (N, n) ``a``, N >= 1, as ``max(max a, -min a)``."""
-    return tuple(float(np.maximum(a[:, j].max(), -a[:, j].min())) for j in range(a.shape[1]))
-
-
-def _settle_times(
+def _settle_time(
     t_w: NDArray[np.float64], abs_e: NDArray[np.float64], threshold: float, t0: float
-) -> Floats:
-    out: list[float] = []
-    for j in range(abs_e.shape[1]):
-        above = ~(abs_e[:, j] < threshold)  # NaN counts as not settled
-        if not above.any():
-            out.append(float(t_w[0] - t0))
-            continue
-        last = above.size - 1 - int(np.argmax(above[::-1]))
-        out.append(math.nan if last == above.size - 1 else float(t_w[last + 1] - t0))
-    return tuple(out)
+) -> float:
+    """Time [s] from ``t0`` of the first sample of the final run below ``threshold``."""
+    above = ~(abs_e < threshold)  # NaN counts as not settled
+    if not above.any():
+        return float(t_w[0] - t0)
+    last = above.size - 1 - int(np.argmax(above[::-1]))
+    return math.nan if last == above.size - 1 else float(t_w[last + 1] - t0)
 
 
 def compute_metrics(
@@ -306,44 +326,56 @@ def compute_metrics(
     t0_v = _finite_param("t0", t0, positive=False)
     thr = tuple(_finite_param("threshold", x, positive=True) for x in thresholds)
     a, b = _resolve_window(tt, window)
-    if saturated is None:
-        flags = np.abs(trq) >= tau_max_v * (1.0 - SATURATION_TOLERANCE)
-    else:
-        flags = _as_2d("saturated", saturated, tt.size) != 0.0
-        if flags.shape != err.shape:
-            raise MetricsError(f"saturated shape {flags.shape} differs from e1 shape {err.shape}")
+    if saturated is not None:
+        sat = _as_2d("saturated", saturated, tt.size)
+        if sat.shape != err.shape:
+            raise MetricsError(f"saturated shape {sat.shape} differs from e1 shape {err.shape}")
 
     in_w = slice(int(np.searchsorted(tt, a, "left")), int(np.searchsorted(tt, b, "right")))
-    t_w, e_w, tau_w = tt[in_w], np.abs(err[in_w]), trq[in_w]
+    t_w = tt[in_w]
     duration = b - a
     n = err.shape[1]
     nan_row = (math.nan,) * n
 
     t_tf = t0_v + tf_v
     if tt[0] <= t_tf <= tt[-1]:
-        e_at_tf = tuple(float(x) for x in np.abs(err[int(np.argmin(np.abs(tt - t_tf)))]))
+        e_at_tf = tuple(float(x) for x in np.abs(err[_nearest(tt, t_tf)]))
     else:
         e_at_tf = nan_row
     k_tf = int(np.searchsorted(t_w, t_tf, "left"))  # t_w increases: [k_tf:] is t >= t0 + tf
-    max_after = _column_max(e_w[k_tf:]) if k_tf < t_w.size else nan_row
-    variation = np.zeros(n)
+    # Per joint, one contiguous 1-D pass each (the note above _nearest).
+    settle: dict[float, list[float]] = {x: [] for x in thr}
+    max_after: list[float] = []
+    peak: list[float] = []
+    variation: list[float] = []
+    fraction: list[float] = []
     for j in range(n):
-        if t_w.size > 1:
-            variation[j] = np.abs(np.diff(tau_w[:, j])).sum()
+        if not t_w.size:
+            break
+        e_j = np.abs(err[in_w, j])
+        tau_j = np.ascontiguousarray(trq[in_w, j])
+        for x in thr:
+            settle[x].append(_settle_time(t_w, e_j, x, t0_v))
+        max_after.append(float(e_j[k_tf:].max()) if k_tf < t_w.size else math.nan)
+        peak.append(float(np.maximum(tau_j.max(), -tau_j.min())))
+        variation.append(float(np.abs(np.diff(tau_j)).sum()) if t_w.size > 1 else 0.0)
+        if saturated is None:
+            hits = np.count_nonzero(np.abs(tau_j) >= tau_max_v * (1.0 - SATURATION_TOLERANCE))
+        else:
+            hits = np.count_nonzero(sat[in_w, j])  # non-zero (NaN included) = saturated
+        fraction.append(hits / t_w.size)
 
     return Metrics(
         iae=tuple(float(x) for x in _abs_linear_integral(tt, err, a, b)),
         isv=tuple(float(x) for x in _zoh_square_integral(tt, trq, a, b)),
-        settle_time={x: _settle_times(t_w, e_w, x, t0_v) for x in thr}
+        settle_time={x: tuple(v) for x, v in settle.items()}
         if t_w.size
         else {x: nan_row for x in thr},
         e1_at_tf=e_at_tf,
-        max_e1_after_tf=max_after,
-        peak_tau=_column_peak(tau_w) if t_w.size else nan_row,
-        saturated_fraction=tuple(np.count_nonzero(flags[in_w, j]) / t_w.size for j in range(n))
-        if t_w.size
-        else nan_row,
-        chattering_index=tuple(float(x) for x in variation / duration),
+        max_e1_after_tf=tuple(max_after) if t_w.size else nan_row,
+        peak_tau=tuple(peak) if t_w.size else nan_row,
+        saturated_fraction=tuple(fraction) if t_w.size else nan_row,
+        chattering_index=tuple(v / duration for v in variation) if t_w.size else (0.0,) * n,
         window=(a, b),
         t0=t0_v,
         tf=tf_v,
