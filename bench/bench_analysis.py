@@ -1,7 +1,7 @@
 """Benchmark: column-wise bag decoding + metrics vs per-message decoding (rosbags, mcap_ros2).
 
-Generates (vectorised CDR encoding, zstd chunks with message indexes and a summary) a recording
-of ``--minutes`` minutes at 1 kHz: /joint_states, /effort_controller/commands and
+Generates (vectorised CDR encoding, zstd chunks with CRCs, message indexes and a summary) a
+recording of ``--minutes`` minutes at 1 kHz: /joint_states, /effort_controller/commands and
 /tvsmc/diagnostics every sample, a /reference preview window of ``--window`` points every
 ``--reference-every`` samples (default 20 every 10, the layout of every figure since session 5;
 ``--window 200 --reference-every 100`` is what ``tvsmc run`` records with config/params.yaml:
@@ -39,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zlib
 from pathlib import Path
 from typing import BinaryIO
 
@@ -318,7 +319,9 @@ def _write_chunk(
     compressed = comp.compress(body) if comp is not None else body
     name = "zstd" if comp is not None else ""
     start_t, end_t = int(t_ns[0]), int(t_ns[-1] + 3000)
-    head = struct.pack("<QQQI", start_t, end_t, len(body), 0) + _str(name)
+    # The chunk's CRC, as the recorder's mcap writer and rosbag2's write it (0 would mean "no
+    # CRC": the reader would skip its check, about 0.5 CPU s on this bag, unlike on real bags).
+    head = struct.pack("<QQQI", start_t, end_t, len(body), zlib.crc32(body)) + _str(name)
     chunk_pos = _write_record(fh, 0x06, head + struct.pack("<Q", len(compressed)) + compressed)
     chunk_len = fh.tell() - chunk_pos
     # message indexes: (log time, offset) of each channel's records in the uncompressed chunk
