@@ -2,9 +2,9 @@
 # Shared setup for scripts/run.sh and scripts/test.sh. Source it, do not execute it:
 #   source scripts/setup_env.sh
 # Creates or updates <repo>/.venv, installs the package editable with .[pypi,fast,sweep,test] from
-# PyPI, and exports the environment every ROS process here needs. Idempotent: pip runs only when
-# setup.py / setup.cfg / package.xml / the Python version / the repo path changed (hash kept in
-# .venv).
+# PyPI at the versions of constraints.txt, and exports the environment every ROS process here
+# needs. Idempotent: pip runs only when setup.py / setup.cfg / package.xml / constraints.txt /
+# the Python version / the repo path changed (hash kept in .venv).
 # Variables: TVSMC_PYTHON (interpreter to build the venv from, default python3),
 #            TVSMC_VENV (venv folder, default <repo>/.venv), TVSMC_EXTRAS (default pypi,fast,sweep,test).
 
@@ -69,7 +69,7 @@ tvsmc_setup_env() {
     fi
 
     stamp="$venv/.tvsmc_setup.sha256"
-    want="$(cd "$repo" && { cat setup.py setup.cfg package.xml; "$venv/bin/python" -VV
+    want="$(cd "$repo" && { cat setup.py setup.cfg package.xml constraints.txt; "$venv/bin/python" -VV
         echo "extras=$extras repo=$repo"; } | sha256sum | cut -d' ' -f1)"
     have="$(cat "$stamp" 2>/dev/null || true)"
     if [ "$want" != "$have" ]; then
@@ -77,8 +77,11 @@ tvsmc_setup_env() {
             "the first time)" >&2
         rm -f "$stamp"
         # colcon's setup.py build needs setuptools < 80 (newer ones drop `setup.py develop`).
+        # constraints.txt: the versions the suite last passed with, so that a new release of a
+        # dependency (numpy's type stubs, say) cannot change a CI run; setup.py keeps ranges.
         "$venv/bin/python" -m pip install --quiet "setuptools<80" \
-            && "$venv/bin/python" -m pip install --quiet -e "$repo[$extras]" \
+            && "$venv/bin/python" -m pip install --quiet -c "$repo/constraints.txt" \
+                -e "$repo[$extras]" \
             || tvsmc_die "pip install of $repo[$extras] failed (see the pip output above)" \
             || return 1
         echo "$want" > "$stamp"
