@@ -472,11 +472,11 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
         t_read = time.perf_counter() - t_start
         diag = cols["/tvsmc/diagnostics"]
         assert isinstance(diag, MultiArrayColumns)
-        data = diag.data.reshape(-1, 3, N_JOINTS)
+        # The kept rows' columns as views (e1, tau_cmd, saturated: N_JOINTS columns each), as
+        # the analysis takes them; a reshape to (N, 3, n) would copy the Fortran-ordered block.
+        e1, tau, sat = (diag.data[:, k * N_JOINTS : (k + 1) * N_JOINTS] for k in range(3))
         t = diag.stamp_ns / 1e9
-        m = compute_metrics(
-            t, data[:, 0], data[:, 1], tf=1.0, tau_max=50.0, t0=0.0, saturated=data[:, 2]
-        )
+        m = compute_metrics(t, e1, tau, tf=1.0, tau_max=50.0, t0=0.0, saturated=sat)
     elapsed = time.perf_counter() - t_start
     return {
         "messages": float(total),
