@@ -438,13 +438,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
     Peak RSS is reported for this process and, separately, for the largest worker process.
     """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tvsmc_ros.bag.columns import (
-        JOINT_STATE,
-        MULTI_ARRAY,
-        TRAJECTORY,
-        MultiArrayColumns,
-        read_columns,
-    )
+    from tvsmc_ros.bag.columns import MultiArrayColumns, read_columns
     from tvsmc_ros.bag.memory import no_hugepage_advice
     from tvsmc_ros.bag.reader import open_bag
     from tvsmc_ros.core.metrics import compute_metrics
@@ -460,12 +454,7 @@ def measure_ours(path: Path, workers: int | None = None) -> dict[str, float]:
         total = sum(t.count for t in bag.topics().values())
         cols = read_columns(
             bag,
-            {
-                "/joint_states": JOINT_STATE,
-                "/effort_controller/commands": MULTI_ARRAY,
-                "/tvsmc/diagnostics": MULTI_ARRAY,
-                "/reference": TRAJECTORY,
-            },
+            dict(TOPICS.values()),  # every topic of the bag: topic -> type
             keep={"/tvsmc/diagnostics": keep_rows},
             workers=workers,
         )

@@ -38,18 +38,24 @@ def bench() -> ModuleType:
     return module
 
 
-def _bag(
-    bench: ModuleType, tmp_path: Path, compression: str = "zstd"
-) -> tuple[Path, dict[int, int]]:
-    path = tmp_path / "bench.mcap"
+def _bag(bench: ModuleType, folder: Path, compression: str) -> tuple[Path, dict[int, int]]:
+    path = folder / "bench.mcap"
     counts = bench.generate(path, 0.05, 10, 20, compression)  # 3 s: 3000 samples, 300 windows
     return path, counts
 
 
+@pytest.fixture(scope="module")
+def zstd_bag(
+    bench: ModuleType, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, dict[int, int]]:
+    """The bench's default bag (zstd chunks), read only by the tests that share it."""
+    return _bag(bench, tmp_path_factory.mktemp("zstd"), "zstd")
+
+
 def test_every_chunk_carries_its_crc_and_the_mcap_library_validates_it(
-    bench: ModuleType, tmp_path: Path
+    bench: ModuleType, zstd_bag: tuple[Path, dict[int, int]]
 ) -> None:
-    path, counts = _bag(bench, tmp_path)
+    path, counts = zstd_bag
     with path.open("rb") as fh:
         chunks = [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
     assert chunks and all(c.uncompressed_crc != 0 for c in chunks)
@@ -63,7 +69,7 @@ def test_every_chunk_carries_its_crc_and_the_mcap_library_validates_it(
 
 def test_our_reader_checks_those_crcs(bench: ModuleType, tmp_path: Path) -> None:
     """A flipped byte in an uncompressed chunk's data is caught by the chunk CRC."""
-    path, _counts = _bag(bench, tmp_path, compression="none")
+    path, _counts = _bag(bench, tmp_path, "none")  # (this test changes its bag)
     with open_bag(path) as bag:  # intact: reads
         read_columns(bag, {"/joint_states": JOINT_STATE})
     data = bytearray(path.read_bytes())
@@ -77,24 +83,16 @@ def test_our_reader_checks_those_crcs(bench: ModuleType, tmp_path: Path) -> None
 
 
 def test_the_messages_decode_with_rosbags_as_our_reader_reads_them(
-    bench: ModuleType, tmp_path: Path
+    bench: ModuleType, zstd_bag: tuple[Path, dict[int, int]]
 ) -> None:
-    path, _counts = _bag(bench, tmp_path)
+    path, _counts = zstd_bag
     store = get_typestore(Stores.ROS2_JAZZY)
     raw: dict[str, list[bytes]] = {}
     with path.open("rb") as fh:
         for _schema, channel, message in make_reader(fh).iter_messages():
             raw.setdefault(channel.topic, []).append(message.data)
     with open_bag(path) as bag:
-        cols = read_columns(
-            bag,
-            {
-                "/joint_states": JOINT_STATE,
-                "/effort_controller/commands": MULTI_ARRAY,
-                "/tvsmc/diagnostics": MULTI_ARRAY,
-                "/reference": TRAJECTORY,
-            },
-        )
+        cols = read_columns(bag, dict(bench.TOPICS.values()))  # every topic: topic -> type
     js = [store.deserialize_cdr(b, JOINT_STATE) for b in raw["/joint_states"]]
     got = cols["/joint_states"]
     np.testing.assert_array_equal(got.position, np.array([m.position for m in js]))
