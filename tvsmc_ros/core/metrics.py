@@ -184,8 +184,8 @@ def _resolve_window(
     return a, b
 
 
-def _interp_rows(t: NDArray[np.float64], y: NDArray[np.float64], x: float) -> NDArray[np.float64]:
-    """Linear interpolation of every column of ``y`` at time ``x`` (t[0] <= x <= t[-1])."""
+def _interp_at(t: NDArray[np.float64], y: NDArray[np.float64], x: float) -> NDArray[np.float64]:
+    """Linear interpolation of the samples ``y`` (N,) at time ``x`` (t[0] <= x <= t[-1])."""
     k = int(np.clip(np.searchsorted(t, x, side="right") - 1, 0, t.size - 2))
     w = (x - t[k]) / (t[k + 1] - t[k])
     out: NDArray[np.float64] = y[k] + w * (y[k + 1] - y[k])
@@ -194,46 +194,36 @@ def _interp_rows(t: NDArray[np.float64], y: NDArray[np.float64], x: float) -> ND
 
 def _abs_linear_integral(
     t: NDArray[np.float64], y: NDArray[np.float64], a: float, b: float
-) -> NDArray[np.float64]:
-    """Exact ∫_a^b |y| dt of the linear interpolant of the columns of ``y``.
+) -> float:
+    """Exact ∫_a^b |y| dt of the linear interpolant of one contiguous column ``y`` (N,).
 
-    One contiguous 1-D pass per column (a strided (N, n) view costs several times more). Sums
-    are numpy's pairwise sums, never BLAS (``np.dot``, ``@``): OpenBLAS picks its kernel by
-    CPU (and ``OPENBLAS_CORETYPE``), and two processes on one machine gave sums differing in
+    Sums are numpy's pairwise sums, never BLAS (``np.dot``, ``@``): OpenBLAS picks its kernel
+    by CPU (and ``OPENBLAS_CORETYPE``), and two processes on one machine gave sums differing in
     the last bit; numpy's sum depends on the values and their order only.
     """
     if a == t[0] and b == t[-1]:
-        tt, cols = t, [np.ascontiguousarray(y[:, j]) for j in range(y.shape[1])]
+        tt, yy = t, y
     else:
         inner = slice(int(np.searchsorted(t, a, "right")), int(np.searchsorted(t, b, "left")))
-        ya, yb = _interp_rows(t, y, a), _interp_rows(t, y, b)
         tt = np.concatenate(([a], t[inner], [b]))
-        cols = [np.concatenate(([ya[j]], y[inner, j], [yb[j]])) for j in range(y.shape[1])]
+        yy = np.concatenate(([_interp_at(t, y, a)], y[inner], [_interp_at(t, y, b)]))
     dt = np.diff(tt)
-    out = np.empty(len(cols))
-    for j, yy in enumerate(cols):
-        ay = np.abs(yy)
-        total = ay[:-1] + ay[1:]
-        out[j] = 0.5 * np.sum(dt * total)  # trapezoid of |y| on every segment (see above)
-        # Segments crossing zero, split exactly; on them both ends are non-zero, so s > 0.
-        (k,) = np.nonzero(yy[:-1] * yy[1:] < 0.0)
-        if k.size:
-            y0, y1, s = ay[k], ay[k + 1], total[k]
-            out[j] += np.sum(dt[k] * ((y0 * y0 + y1 * y1) / (2.0 * s) - 0.5 * s))
-    return out
+    ay = np.abs(yy)
+    total = ay[:-1] + ay[1:]
+    out = 0.5 * np.sum(dt * total)  # trapezoid of |y| on every segment (see above)
+    # Segments crossing zero, split exactly; on them both ends are non-zero, so s > 0.
+    (k,) = np.nonzero(yy[:-1] * yy[1:] < 0.0)
+    if k.size:
+        y0, y1, s = ay[k], ay[k + 1], total[k]
+        out += np.sum(dt[k] * ((y0 * y0 + y1 * y1) / (2.0 * s) - 0.5 * s))
+    return float(out)
 
 
-def _zoh_square_integral(
-    t: NDArray[np.float64], tau: NDArray[np.float64], a: float, b: float
-) -> NDArray[np.float64]:
-    """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold), one 1-D pass per column
-    (so the memory order of ``tau`` changes no bit of the sum)."""
-    overlap = np.clip(np.minimum(t[1:], b) - np.maximum(t[:-1], a), 0.0, None)
-    out = np.empty(tau.shape[1])
-    for j in range(tau.shape[1]):
-        held = np.ascontiguousarray(tau[:-1, j])
-        out[j] = np.sum(overlap * held * held)  # not np.dot: see _abs_linear_integral
-    return out
+def _zoh_square_integral(overlap: NDArray[np.float64], tau: NDArray[np.float64]) -> float:
+    """Exact Σ τ_k² |[t_k, t_{k+1}) ∩ [a, b)| (zero-order hold) of one contiguous column
+    ``tau`` (N,), given the overlaps of its hold intervals with the window (N - 1,)."""
+    held = tau[:-1]
+    return float(np.sum(overlap * held * held))  # not np.dot: see _abs_linear_integral
 
 
 # Per-column reductions: one contiguous 1-D pass per joint. numpy's axis-0 reduction of a
@@ -343,17 +333,25 @@ def compute_metrics(
     else:
         e_at_tf = nan_row
     k_tf = int(np.searchsorted(t_w, t_tf, "left"))  # t_w increases: [k_tf:] is t >= t0 + tf
-    # Per joint, one contiguous 1-D pass each (the note above _nearest).
+    # Per joint, one contiguous copy of its columns and 1-D passes over it (the note above
+    # _nearest); the window's reductions run on slices of the same copies.
+    overlap = np.clip(np.minimum(tt[1:], b) - np.maximum(tt[:-1], a), 0.0, None)
+    iae: list[float] = []
+    isv: list[float] = []
     settle: dict[float, list[float]] = {x: [] for x in thr}
     max_after: list[float] = []
     peak: list[float] = []
     variation: list[float] = []
     fraction: list[float] = []
     for j in range(n):
+        e_col = np.ascontiguousarray(err[:, j])
+        tau_col = np.ascontiguousarray(trq[:, j])
+        iae.append(_abs_linear_integral(tt, e_col, a, b))
+        isv.append(_zoh_square_integral(overlap, tau_col))
         if not t_w.size:
-            break
-        e_j = np.abs(err[in_w, j])
-        tau_j = np.ascontiguousarray(trq[in_w, j])
+            continue
+        e_j = np.abs(e_col[in_w])
+        tau_j = tau_col[in_w]
         for x in thr:
             settle[x].append(_settle_time(t_w, e_j, x, t0_v))
         max_after.append(float(e_j[k_tf:].max()) if k_tf < t_w.size else math.nan)
@@ -366,8 +364,8 @@ def compute_metrics(
         fraction.append(hits / t_w.size)
 
     return Metrics(
-        iae=tuple(float(x) for x in _abs_linear_integral(tt, err, a, b)),
-        isv=tuple(float(x) for x in _zoh_square_integral(tt, trq, a, b)),
+        iae=tuple(iae),
+        isv=tuple(isv),
         settle_time={x: tuple(v) for x, v in settle.items()}
         if t_w.size
         else {x: nan_row for x in thr},
